@@ -1,0 +1,89 @@
+"""Orthographic top-down colour and height maps projected from one RGB-D frame.
+
+Why: the learned push/grasp/place policies act on pixels of a fixed metric grid, as in VPG
+and Ravens. Cells the camera cannot see (shadowed behind tall objects) are filled from the
+highest visible neighbour so that hidden space is never mistaken for free table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from declutter.simulation.camera import depth_to_points
+
+
+@dataclass(frozen=True)
+class WorkspaceConfig:
+    """The square the objects live in, in world metres; the table surface is z = 0."""
+
+    center: tuple[float, float] = (0.52, 0.0)
+    size: float = 0.448
+    pixel_size: float = 0.002  # 224 x 224 cells
+
+    @property
+    def bounds(self) -> np.ndarray:
+        h = self.size / 2
+        return np.array([[self.center[0] - h, self.center[0] + h], [self.center[1] - h, self.center[1] + h]])
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        n = int(round(self.size / self.pixel_size))
+        return n, n
+
+    def to_pixel(self, x: float, y: float) -> tuple[int, int]:
+        """World (x, y) to heightmap (row, col): rows run along +x, columns along +y."""
+        b = self.bounds
+        return int((x - b[0, 0]) / self.pixel_size), int((y - b[1, 0]) / self.pixel_size)
+
+    def to_world(self, row: float, col: float) -> tuple[float, float]:
+        b = self.bounds
+        return b[0, 0] + (row + 0.5) * self.pixel_size, b[1, 0] + (col + 0.5) * self.pixel_size
+
+
+def project_heightmap(
+    rgb: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: np.ndarray,
+    extrinsics: np.ndarray,
+    workspace: WorkspaceConfig,
+    fill_holes: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Colour (H, W, 3) uint8 and height above the table (H, W) float32 maps."""
+    if depth.ndim != 2 or rgb.shape[:2] != depth.shape:
+        raise ValueError(f"rgb {rgb.shape} and depth {depth.shape} do not form one RGB-D image")
+    points = depth_to_points(depth, intrinsics, extrinsics).reshape(-1, 3)
+    colors = rgb.reshape(-1, 3)
+    valid = np.isfinite(points).all(axis=1) & (depth.reshape(-1) > 0)
+    b = workspace.bounds
+    rows = np.floor((points[:, 0] - b[0, 0]) / workspace.pixel_size).astype(np.int64)
+    cols = np.floor((points[:, 1] - b[1, 0]) / workspace.pixel_size).astype(np.int64)
+    n_rows, n_cols = workspace.shape
+    valid &= (rows >= 0) & (rows < n_rows) & (cols >= 0) & (cols < n_cols)
+    rows, cols, z, colors = rows[valid], cols[valid], points[valid, 2], colors[valid]
+    order = np.argsort(z)  # later (higher) points overwrite lower ones in the same cell
+    rows, cols, z, colors = rows[order], cols[order], z[order], colors[order]
+    height = np.full((n_rows, n_cols), np.nan, dtype=np.float32)
+    color = np.zeros((n_rows, n_cols, 3), dtype=np.uint8)
+    height[rows, cols] = z
+    color[rows, cols] = colors
+    for _ in range(fill_holes):
+        holes = np.isnan(height)
+        if not holes.any():
+            break
+        padded = np.pad(height, 1, constant_values=np.nan)
+        padded_c = np.pad(color, ((1, 1), (1, 1), (0, 0)))
+        best = np.full_like(height, -np.inf)
+        best_c = np.zeros_like(color)
+        for dr in (0, 1, 2):
+            for dc in (0, 1, 2):
+                cand = padded[dr : dr + n_rows, dc : dc + n_cols]
+                better = np.nan_to_num(cand, nan=-np.inf) > best
+                best = np.where(better, cand, best)
+                best_c[better] = padded_c[dr : dr + n_rows, dc : dc + n_cols][better]
+        fill = holes & np.isfinite(best)
+        height[fill] = best[fill]
+        color[fill] = best_c[fill]
+    height = np.nan_to_num(height, nan=0.0)
+    return color, np.clip(height, 0.0, None).astype(np.float32)

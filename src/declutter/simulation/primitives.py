@@ -1,0 +1,149 @@
+"""Physically executed motion primitives: grasp, push, place, place in bin.
+
+Each returns a :class:`PrimitiveResult` and never raises for an ordinary failure. Objects are
+moved only by finger and hand contact; nothing is attached or teleported.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
+from declutter.simulation.world import World
+
+SAFE_Z = 0.32  # grasp-target height for moves above the clutter
+PARK = (0.18, 0.0, 0.45)  # out of the camera's view of the workspace
+HELD_GAP = 0.004  # finger gap (m) above which something is between the fingers
+PUSH_LENGTH = 0.10
+
+
+@dataclass
+class PrimitiveResult:
+    primitive: str
+    success: bool
+    reason: str = "ok"  # ok | ik_failed | nothing_grasped | dropped | collision | not_holding
+    params: dict = field(default_factory=dict)
+    finger_gap: float = 0.0
+    sim_steps: int = 0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def normalize_grasp_yaw(yaw: float) -> float:
+    """A parallel-jaw grasp at yaw and yaw + pi is the same; keep the wrist mid-range."""
+    return yaw % math.pi
+
+
+class Primitives:
+    """Executes primitives in one world and remembers what a real robot would (grasp height)."""
+
+    def __init__(self, world: World):
+        self.world = world
+        self.robot = world.robot
+        self.grasp_z: float | None = None  # grasp-target height above the table when grasped
+
+    # ----------------------------------------------------------------- helpers
+    def holding(self) -> bool:
+        return self.grasp_z is not None and self.robot.finger_gap() > HELD_GAP
+
+    def _result(self, name, success, reason, params, start_steps) -> PrimitiveResult:
+        return PrimitiveResult(
+            name, success, reason, params, self.robot.finger_gap(), self.world.sim_steps - start_steps
+        )
+
+    def park(self) -> None:
+        """Lift straight up, then go to the parking pose out of the camera's view."""
+        pos, yaw = self.robot.grasp_target_pose()
+        if pos[2] < SAFE_Z - 0.01:
+            self.robot.move_to([pos[0], pos[1], SAFE_Z], yaw, slow=True)
+        self.robot.move_to(PARK, math.pi / 2)
+
+    def _reachable(self, x, y, yaw, z) -> bool:
+        return self.robot.reachable([x, y, z], yaw) and self.robot.reachable([x, y, SAFE_Z], yaw)
+
+    # ----------------------------------------------------------------- primitives
+    def grasp(self, x: float, y: float, yaw: float, z: float = 0.02) -> PrimitiveResult:
+        """Top-down grasp with the fingertips at height ``z - 0.011`` above the table."""
+        start = self.world.sim_steps
+        yaw = normalize_grasp_yaw(yaw)
+        z = max(float(z), FINGERTIP_BELOW_TARGET + 0.002)
+        params = {"x": x, "y": y, "yaw": yaw, "z": z}
+        if self.holding():
+            return self._result("grasp", False, "already_holding", params, start)
+        if not self._reachable(x, y, yaw, z):
+            return self._result("grasp", False, "ik_failed", params, start)
+        self.robot.open_gripper(steps=10)
+        self.robot.move_to([x, y, SAFE_Z], yaw)
+        self.robot.move_to([x, y, z], yaw, slow=True)
+        gap = self.robot.close_gripper()
+        self.grasp_z = z
+        self.robot.move_to([x, y, SAFE_Z], yaw, slow=True)
+        gap = self.robot.finger_gap()
+        if gap <= HELD_GAP:
+            self.grasp_z = None
+            self.robot.open_gripper(steps=10)
+            self.park()
+            return self._result("grasp", False, "nothing_grasped", params, start)
+        return self._result("grasp", True, "ok", params, start)
+
+    def push(self, x: float, y: float, yaw: float, length: float = PUSH_LENGTH) -> PrimitiveResult:
+        """Straight push of ``length`` along ``yaw`` with closed fingers at table height."""
+        start = self.world.sim_steps
+        params = {"x": x, "y": y, "yaw": yaw}
+        if self.holding():
+            return self._result("push", False, "already_holding", params, start)
+        z = FINGERTIP_BELOW_TARGET + 0.012
+        end = (x + length * math.cos(yaw), y + length * math.sin(yaw))
+        finger_yaw = normalize_grasp_yaw(yaw + math.pi / 2)  # fingers across the push: a wide paddle
+        if not (self._reachable(x, y, finger_yaw, z) and self._reachable(*end, finger_yaw, z)):
+            return self._result("push", False, "ik_failed", params, start)
+        self.robot.close_gripper(steps=20)
+        self.robot.move_to([x, y, SAFE_Z], finger_yaw)
+        self.robot.move_to([x, y, z], finger_yaw, slow=True)
+        self.robot.move_to([end[0], end[1], z], finger_yaw, slow=True)
+        self.robot.move_to([end[0], end[1], SAFE_Z], finger_yaw, slow=True)
+        self.robot.open_gripper(steps=10)
+        self.park()
+        return self._result("push", True, "ok", params, start)
+
+    def place(self, x: float, y: float, yaw: float) -> PrimitiveResult:
+        """Lower the held object at (x, y) with the closing axis at ``yaw`` (not mod pi)."""
+        start = self.world.sim_steps
+        params = {"x": x, "y": y, "yaw": yaw}
+        if not self.holding():
+            self.grasp_z = None
+            self.park()
+            return self._result("place", False, "not_holding", params, start)
+        z = self.grasp_z + 0.008
+        if not self._reachable(x, y, yaw, z):
+            return self._result("place", False, "ik_failed", params, start)
+        self.robot.move_to([x, y, SAFE_Z], yaw)
+        self.robot.move_to([x, y, z], yaw, slow=True)
+        dropped = not self.holding()
+        self.robot.open_gripper(steps=30)
+        self.grasp_z = None
+        self.park()
+        return self._result("place", not dropped, "dropped" if dropped else "ok", params, start)
+
+    def place_in_bin(self) -> PrimitiveResult:
+        start = self.world.sim_steps
+        b = self.world.cfg.bin
+        if not self.holding():
+            self.grasp_z = None
+            self.park()
+            return self._result("place_in_bin", False, "not_holding", {}, start)
+        self.robot.move_to([b.center[0], b.center[1], SAFE_Z + 0.04], math.pi / 2)
+        dropped = not self.holding()
+        self.robot.open_gripper(steps=40)
+        self.grasp_z = None
+        self.park()
+        return self._result("place_in_bin", not dropped, "dropped" if dropped else "ok", {}, start)
+
+
+def grasp_height_for_top(top_z: float) -> float:
+    """Grasp-target height that puts the fingertips 3.5 cm below a surface at ``top_z``."""
+    return float(np.clip(top_z - 0.035 + FINGERTIP_BELOW_TARGET, FINGERTIP_BELOW_TARGET + 0.004, 0.2))

@@ -1,0 +1,203 @@
+"""The tabletop world: table, side bin, Panda, static camera and the objects of one scene.
+
+Every World owns its own ``BulletClient`` in DIRECT mode, so many worlds can live in one
+process (one per evaluation worker) without sharing any PyBullet state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+
+from declutter.simulation.camera import Camera, CameraConfig, CameraImage
+from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
+from declutter.simulation.objects import ObjectModel
+from declutter.simulation.robot import Panda, RobotConfig
+
+
+@dataclass(frozen=True)
+class BinConfig:
+    center: tuple[float, float] = (0.42, 0.43)
+    inner_size: tuple[float, float] = (0.28, 0.22)
+    wall_height: float = 0.07
+    wall_thickness: float = 0.01
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    workspace: WorkspaceConfig = field(default_factory=WorkspaceConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    bin: BinConfig = field(default_factory=BinConfig)
+    time_step: float = 1.0 / 240.0
+    table_half_extents: tuple[float, float, float] = (0.55, 0.75, 0.025)
+    table_center: tuple[float, float] = (0.45, 0.05)
+    max_speed: float = 5.0  # m/s: anything faster is a physics blow-up
+
+
+class PhysicsBlowUp(RuntimeError):
+    """An object moved faster than any real object on a table could."""
+
+
+@dataclass(frozen=True)
+class PlanarPose:
+    x: float
+    y: float
+    yaw: float
+
+
+class World:
+    def __init__(self, config: WorldConfig | None = None):
+        self.cfg = config or WorldConfig()
+        self.p = BulletClient(connection_mode=pb.DIRECT)
+        self.p.setGravity(0, 0, -9.81)
+        self.p.setTimeStep(self.cfg.time_step)
+        self.sim_steps = 0
+        self.table = self._make_table()
+        self.bin_bodies = self._make_bin()
+        self.robot = Panda(self.p, self.cfg.robot, step_fn=self.step)
+        self.camera = Camera(self.p, self.cfg.camera)
+        self.objects: dict[int, ObjectModel] = {}
+        self._state_id: int | None = None
+
+    # ----------------------------------------------------------------- building
+    def _box(self, half, pos, rgba, mass=0.0):
+        col = self.p.createCollisionShape(pb.GEOM_BOX, halfExtents=half)
+        vis = self.p.createVisualShape(pb.GEOM_BOX, halfExtents=half, rgbaColor=rgba)
+        return self.p.createMultiBody(mass, col, vis, basePosition=pos)
+
+    def _make_table(self) -> int:
+        hx, hy, hz = self.cfg.table_half_extents
+        cx, cy = self.cfg.table_center
+        body = self._box([hx, hy, hz], [cx, cy, -hz], [0.78, 0.72, 0.64, 1.0])
+        self.p.changeDynamics(body, -1, lateralFriction=0.6)
+        return body
+
+    def _make_bin(self) -> list[int]:
+        b = self.cfg.bin
+        (cx, cy), (sx, sy), h, t = b.center, b.inner_size, b.wall_height, b.wall_thickness
+        color = [0.25, 0.35, 0.55, 1.0]
+        parts = [self._box([sx / 2 + t, sy / 2 + t, t / 2], [cx, cy, t / 2], color)]
+        for sign in (-1, 1):
+            parts.append(self._box([t / 2, sy / 2 + t, h / 2], [cx + sign * (sx / 2 + t / 2), cy, h / 2], color))
+            parts.append(self._box([sx / 2, t / 2, h / 2], [cx, cy + sign * (sy / 2 + t / 2), h / 2], color))
+        return parts
+
+    def add_object(self, model: ObjectModel, x: float, y: float, yaw: float, z: float | None = None) -> int:
+        z = model.origin_height + 0.002 if z is None else z
+        body = self.p.loadURDF(
+            str(model.urdf),
+            basePosition=[x, y, z],
+            baseOrientation=self.p.getQuaternionFromEuler([0, 0, yaw]),
+            flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
+        )
+        self.objects[body] = model
+        return body
+
+    def remove_object(self, body: int) -> None:
+        self.p.removeBody(body)
+        del self.objects[body]
+
+    def clear_objects(self) -> None:
+        for body in list(self.objects):
+            self.remove_object(body)
+
+    def close(self) -> None:
+        try:
+            self.p.disconnect()
+        except pb.error:
+            pass
+
+    # ----------------------------------------------------------------- stepping
+    def step(self) -> None:
+        self.p.stepSimulation()
+        self.sim_steps += 1
+        if self.sim_steps % 48 == 0:
+            self.check_blow_up()
+
+    def check_blow_up(self) -> None:
+        for body in self.objects:
+            v, _ = self.p.getBaseVelocity(body)
+            if not all(math.isfinite(c) for c in v) or np.linalg.norm(v) > self.cfg.max_speed:
+                raise PhysicsBlowUp(f"body {body} moved at {np.linalg.norm(v):.1f} m/s")
+
+    def settle(self, max_steps: int = 480, min_steps: int = 24) -> bool:
+        """Step until every object is at rest; True if they came to rest in time."""
+        for i in range(max_steps):
+            self.step()
+            if i >= min_steps and i % 12 == 0 and self.at_rest():
+                return True
+        return self.at_rest()
+
+    def at_rest(self, lin: float = 0.005, ang: float = 0.05) -> bool:
+        for body in self.objects:
+            v, w = self.p.getBaseVelocity(body)
+            if np.linalg.norm(v) > lin or np.linalg.norm(w) > ang:
+                return False
+        return True
+
+    # ----------------------------------------------------------------- state
+    def pose(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        pos, quat = self.p.getBasePositionAndOrientation(body)
+        return np.array(pos), np.array(quat)
+
+    def planar_pose(self, body: int) -> PlanarPose:
+        """(x, y, yaw) with yaw of the object's x axis projected on the table plane."""
+        pos, quat = self.pose(body)
+        rot = np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        return PlanarPose(float(pos[0]), float(pos[1]), math.atan2(rot[1, 0], rot[0, 0]))
+
+    def surface_points(self, body: int) -> np.ndarray:
+        """World coordinates of the object's collision-surface samples (privileged)."""
+        pos, quat = self.pose(body)
+        rot = np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        return self.objects[body].collision_points() @ rot.T + pos
+
+    def tilt(self, body: int) -> float:
+        """Angle in radians between the object's z axis and the world's."""
+        _, quat = self.pose(body)
+        rot = np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        return float(math.acos(np.clip(rot[2, 2], -1.0, 1.0)))
+
+    def in_bin(self, body: int) -> bool:
+        b = self.cfg.bin
+        pos, _ = self.pose(body)
+        dx, dy = abs(pos[0] - b.center[0]), abs(pos[1] - b.center[1])
+        return dx < b.inner_size[0] / 2 and dy < b.inner_size[1] / 2 and pos[2] < b.wall_height + 0.05
+
+    def in_workspace(self, body: int, margin: float = 0.0) -> bool:
+        pos, _ = self.pose(body)
+        bnd = self.cfg.workspace.bounds
+        return bool(
+            bnd[0, 0] - margin <= pos[0] <= bnd[0, 1] + margin and bnd[1, 0] - margin <= pos[1] <= bnd[1, 1] + margin
+        )
+
+    def lost(self, body: int) -> bool:
+        """Fell off the table (below its surface)."""
+        pos, _ = self.pose(body)
+        return bool(pos[2] < -0.05)
+
+    def save_state(self) -> int:
+        return self.p.saveState()
+
+    def restore_state(self, state_id: int) -> None:
+        self.p.restoreState(stateId=state_id)
+
+    def contacts_with_arm(self) -> list[int]:
+        """Bodies touching the arm links other than the hand and fingers (a collision)."""
+        hits = set()
+        for c in self.p.getContactPoints(bodyA=self.robot.body):
+            if c[3] < 8 and c[2] != self.robot.body:
+                hits.add(c[2])
+        return sorted(hits)
+
+    # ----------------------------------------------------------------- sensing
+    def render(self) -> CameraImage:
+        return self.camera.render()
+
+    def heightmap(self, image: CameraImage) -> tuple[np.ndarray, np.ndarray]:
+        return project_heightmap(image.rgb, image.depth, image.intrinsics, image.extrinsics, self.cfg.workspace)
