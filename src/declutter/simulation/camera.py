@@ -16,7 +16,7 @@ class CameraConfig:
     cx: float = 320.0
     cy: float = 240.0
     position: tuple[float, float, float] = (1.12, 0.0, 0.72)
-    target: tuple[float, float, float] = (0.52, 0.05, 0.0)
+    target: tuple[float, float, float] = (0.5, 0.06, 0.0)
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
     near: float = 0.1
     far: float = 3.0

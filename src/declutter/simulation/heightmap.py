@@ -18,9 +18,9 @@ from declutter.simulation.camera import depth_to_points
 class WorkspaceConfig:
     """The square the objects live in, in world metres; the table surface is z = 0."""
 
-    center: tuple[float, float] = (0.52, 0.0)
-    size: float = 0.448
-    pixel_size: float = 0.002  # 224 x 224 cells
+    center: tuple[float, float] = (0.5, 0.0)
+    size: float = 0.512
+    pixel_size: float = 0.002  # 256 x 256 cells
 
     @property
     def bounds(self) -> np.ndarray:
