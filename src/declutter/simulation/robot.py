@@ -20,6 +20,8 @@ GRASP_LINK = 11
 HOME_JOINTS = (0.0, -0.7, 0.0, -2.4, 0.0, 1.7, 0.785)
 FINGER_OPEN = 0.04  # per finger, metres: 8 cm opening
 FINGERTIP_BELOW_TARGET = 0.011  # fingertips reach this far below the grasp-target link
+NEUTRAL_YAW = math.pi / 2  # closing-axis yaw at the home pose, mid-way in the wrist's range
+WRIST_YAW_RANGE = 2.5  # |yaw - NEUTRAL_YAW| the wrist joint can turn to, with margin
 
 
 @dataclass
@@ -66,6 +68,7 @@ class Panda:
             self.p.resetJointState(self.body, j, FINGER_OPEN)
         self._hold_arm(np.array(HOME_JOINTS))
         self._set_fingers(FINGER_OPEN)
+        self.yaw_cmd = NEUTRAL_YAW
 
     def arm_joints(self) -> np.ndarray:
         return np.array([s[0] for s in self.p.getJointStates(self.body, ARM_JOINTS)])
@@ -78,7 +81,8 @@ class Panda:
         state = self.p.getLinkState(self.body, GRASP_LINK, computeForwardKinematics=True)
         rot = np.array(self.p.getMatrixFromQuaternion(state[5])).reshape(3, 3)
         yaw = math.atan2(rot[1, 1], rot[0, 1]) + self._yaw_offset
-        return np.array(state[4]), yaw
+        ref = getattr(self, "yaw_cmd", yaw)  # unwrap next to the commanded yaw
+        return np.array(state[4]), ref + math.remainder(yaw - ref, 2 * math.pi)
 
     def _measure_closing_axis_offset(self) -> float:
         """0 or pi: whether finger 9 -> finger 10 runs along the hand's +y or -y axis."""
@@ -129,11 +133,16 @@ class Panda:
         )
 
     def move_to(self, pos, yaw: float, slow: bool = False, settle_steps: int = 120) -> bool:
-        """Straight Cartesian move of the grasp target; False if the pose is not reached."""
-        start, start_yaw = self.grasp_target_pose()
+        """Straight Cartesian move of the grasp target; False if the pose is not reached.
+
+        ``yaw`` is absolute (not wrapped): the wrist turns from the commanded yaw to it
+        literally, so callers keep it within ``NEUTRAL_YAW +- WRIST_YAW_RANGE``.
+        """
+        start, _ = self.grasp_target_pose()
+        start_yaw = self.yaw_cmd
         pos = np.asarray(pos, dtype=float)
         spacing = self.cfg.slow_spacing if slow else self.cfg.waypoint_spacing
-        dyaw = math.atan2(math.sin(yaw - start_yaw), math.cos(yaw - start_yaw))
+        dyaw = yaw - start_yaw
         n = max(1, int(np.ceil(max(np.linalg.norm(pos - start) / spacing, abs(dyaw) / 0.08))))
         for i in range(1, n + 1):
             t = i / n
@@ -141,6 +150,7 @@ class Panda:
             self._hold_arm(q)
             for _ in range(self.cfg.step_per_waypoint):
                 self._step()
+        self.yaw_cmd = yaw
         q = self.ik(pos, yaw)
         self._hold_arm(q)
         for i in range(settle_steps):
@@ -155,6 +165,10 @@ class Panda:
     def _pose_error(self, pos, yaw: float) -> tuple[float, float]:
         reached, reached_yaw = self.grasp_target_pose()
         return float(np.linalg.norm(reached - pos)), abs(math.remainder(reached_yaw - yaw, 2 * math.pi))
+
+    @staticmethod
+    def wrist_can_turn_to(yaw: float) -> bool:
+        return abs(yaw - NEUTRAL_YAW) <= WRIST_YAW_RANGE
 
     def reachable(self, pos, yaw: float) -> bool:
         """Whether IK reaches the pose (1 cm, 3 degrees); kinematics only, state restored."""

@@ -1,0 +1,48 @@
+"""Privileged access for oracle parts: the world's true state and the episode's goals."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from declutter.simulation.robot import FINGER_JOINTS
+from declutter.simulation.world import World
+from declutter.tasks import footprint as fp
+from declutter.tasks.metrics import target_done
+from declutter.tasks.scene import Episode, blocks
+
+
+class GroundTruth:
+    def __init__(self, world: World, episode: Episode):
+        self.world, self.episode = world, episode
+
+    def active(self) -> list[int]:
+        """Objects still on the table and inside the arm's workspace (+5 cm)."""
+        w = self.world
+        return [b for b in self.episode.bodies if not w.lost(b) and not w.in_bin(b) and w.in_workspace(b, 0.05)]
+
+    def is_target(self, body: int) -> bool:
+        return body in self.episode.goal_poses
+
+    def done(self, body: int) -> bool:
+        return target_done(self.world, self.episode, body)
+
+    def goal_blockers(self, target: int) -> list[int]:
+        return [b for b in self.active() if b != target and blocks(self.world, self.episode, b, target)]
+
+    def points(self, body: int) -> np.ndarray:
+        return self.world.surface_points(body)
+
+    def cells(self, body: int, dilate: int = 0) -> np.ndarray:
+        return fp.cells_of_points(self.points(body), dilate)
+
+    def held_body(self) -> int | None:
+        """The object touching both fingers (or one finger, failing that)."""
+        robot = self.world.robot
+        touching = {j: set() for j in FINGER_JOINTS}
+        for c in self.world.p.getContactPoints(bodyA=robot.body):
+            if c[3] in touching and c[2] in self.world.objects:
+                touching[c[3]].add(c[2])
+        both = touching[FINGER_JOINTS[0]] & touching[FINGER_JOINTS[1]]
+        either = touching[FINGER_JOINTS[0]] | touching[FINGER_JOINTS[1]]
+        pick = both or either
+        return min(pick) if pick else None

@@ -1,0 +1,45 @@
+"""How episodes are farmed out: one small interface, local processes behind it.
+
+A cluster back end (Ray, say) implements :class:`Executor` and nothing else changes: jobs
+are plain dataclasses and results plain dicts.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterable, Iterator
+
+
+class Executor(ABC):
+    @abstractmethod
+    def imap_unordered(self, fn: Callable, jobs: Iterable) -> Iterator: ...
+
+    def close(self) -> None:
+        pass
+
+
+class InlineExecutor(Executor):
+    """Runs jobs one after another in this process (workers = 1, tests, debugging)."""
+
+    def imap_unordered(self, fn, jobs):
+        for job in jobs:
+            yield fn(job)
+
+
+class ProcessExecutor(Executor):
+    """A pool of spawned worker processes; each keeps its own simulator between jobs."""
+
+    def __init__(self, workers: int):
+        self.pool = mp.get_context("spawn").Pool(workers, maxtasksperchild=None)
+
+    def imap_unordered(self, fn, jobs):
+        yield from self.pool.imap_unordered(fn, list(jobs), chunksize=1)
+
+    def close(self) -> None:
+        self.pool.terminate()
+        self.pool.join()
+
+
+def make_executor(workers: int) -> Executor:
+    return InlineExecutor() if workers <= 1 else ProcessExecutor(workers)

@@ -1,0 +1,150 @@
+"""``declutter eval``: many episodes in parallel, one JSON line each, resumable, summarised."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import statistics
+import time
+from pathlib import Path
+
+from tqdm import tqdm
+
+from declutter.agents.registry import make_agent
+from declutter.evaluation.episode import EpisodeJob, run_episode
+from declutter.evaluation.executor import make_executor
+from declutter.simulation.objects import resolve_objects
+from declutter.simulation.world import World
+
+_WORKER: dict = {}  # per-process simulator cache of a worker (never shared across processes)
+
+
+def _run_job(job: EpisodeJob) -> dict:
+    if "world" not in _WORKER:
+        _WORKER["world"] = World()
+    key = (job.agent, job.objects)
+    if _WORKER.get("key") != key:
+        _WORKER.update(key=key, agent=make_agent(job.agent), pool=resolve_objects(job.objects))
+    try:
+        return run_episode(_WORKER["world"], _WORKER["agent"], job.setting, _WORKER["pool"], job.seed, job.index)
+    except Exception as exc:  # a broken episode is recorded; the run goes on
+        _WORKER.pop("world").close()
+        return {
+            "setting": job.setting.name,
+            "seed": job.seed,
+            "episode": job.index,
+            "agent": job.agent,
+            "completed": False,
+            "failure": "error",
+            "detail": f"{type(exc).__name__}: {exc}",
+        }
+
+
+def read_episodes(path: Path) -> list[dict]:
+    """Finished records; a line cut short by a kill is ignored (and rewritten)."""
+    if not path.is_file():
+        return []
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def atomic_write(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def _mean(values) -> float:
+    vals = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
+    return float(statistics.fmean(vals)) if vals else math.nan
+
+
+def summarize(records: list[dict], setting: str, agent: str, parts: dict) -> dict:
+    done = [r for r in records if r.get("completed")]
+    ran = [r for r in records if "planning_steps" in r]
+    attempts = sum(r.get("grasp_attempts", 0) for r in ran)
+    steps_total = sum(r.get("planning_steps", 0) for r in ran)
+    failures: dict[str, int] = {}
+    for r in records:
+        if not r.get("completed"):
+            failures[r.get("failure") or "incomplete"] = failures.get(r.get("failure") or "incomplete", 0) + 1
+    return {
+        "setting": setting,
+        "agent": agent,
+        "parts": parts,
+        "episodes": len(records),
+        "completion_rate": len(done) / len(records) if records else math.nan,
+        "position_error_cm": _mean(r["position_error_cm"] for r in done),
+        "rotation_error_deg": _mean(r["rotation_error_deg"] for r in done),
+        "planning_steps": _mean(r["planning_steps"] for r in done),
+        "lower_bound": _mean(r["lower_bound"] for r in done),
+        "steps_over_lower_bound": _mean(r["planning_steps"] / r["lower_bound"] for r in done if r["lower_bound"]),
+        "grasp_success_rate": sum(r.get("grasp_successes", 0) for r in ran) / attempts if attempts else math.nan,
+        "pushes_per_episode": _mean(r["primitives"]["push"] for r in ran),
+        "objects_lost_per_episode": _mean(r["objects_lost"] for r in ran),
+        "seconds_per_step": sum(r["wall_time_s"] for r in ran) / steps_total if steps_total else math.nan,
+        "decision_seconds_per_step": sum(r["decision_s"] for r in ran) / steps_total if steps_total else math.nan,
+        "failures": failures,
+    }
+
+
+def evaluate(setting, agent: str, episodes: int, seed: int, workers: int, out: Path, objects: str, progress=True) -> dict:
+    """Run (or finish) ``episodes`` episodes of one setting into ``out``; returns the summary."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "episodes.jsonl"
+    existing = [r for r in read_episodes(path) if r.get("seed") == seed and r.get("setting") == setting.name]
+    done = {r["episode"] for r in existing}
+    # Rewrite the file without any torn last line before appending.
+    atomic_write(path, "".join(json.dumps(r) + "\n" for r in read_episodes(path)))
+    jobs = [EpisodeJob(setting, seed, i, agent, objects) for i in range(episodes) if i not in done]
+    executor = make_executor(min(workers, max(1, len(jobs))))
+    records = existing[:]
+    try:
+        with open(path, "a") as fh, tqdm(total=episodes, initial=len(done), desc=setting.name, disable=not progress) as bar:
+            for rec in executor.imap_unordered(_run_job, jobs):
+                fh.write(json.dumps(rec) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+                records.append(rec)
+                bar.update(1)
+                bar.set_postfix(done=f"{sum(r.get('completed', False) for r in records)}/{len(records)}")
+    finally:
+        executor.close()
+    records = sorted((r for r in records if r["episode"] < episodes), key=lambda r: r["episode"])
+    parts = {"agent": agent, "objects": objects, "ground_truth": "everything" if agent == "oracle" else "none"}
+    summary = summarize(records, setting.name, agent, parts)
+    summary.update(seed=seed, objects=objects, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+PAPER_TABLE2 = {  # Tang & Sukhatme 2022, Table 2: completion % of their full system
+    "rot": 96.7,
+    "rot-swap": 90.0,
+    "rot-sel": 97.3,
+    "rot-swap-sel": 97.0,
+    "rot-clutter-sel": 85.7,
+    "rot-swap-clutter-sel": 82.3,
+}
+
+
+def table2_markdown(summaries: list[dict]) -> str:
+    rows = [
+        "| setting | agent | episodes | completion % (paper) | position error cm | rotation error deg "
+        "| planning steps | steps / lower bound | grasp success % | s / step |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in summaries:
+        rows.append(
+            f"| {s['setting']} | {s['agent']} | {s['episodes']} | {100 * s['completion_rate']:.1f} "
+            f"({PAPER_TABLE2.get(s['setting'], math.nan):.1f}) | {s['position_error_cm']:.2f} | "
+            f"{s['rotation_error_deg']:.1f} | {s['planning_steps']:.2f} | {s['steps_over_lower_bound']:.3f} | "
+            f"{100 * s['grasp_success_rate']:.1f} | {s['seconds_per_step']:.2f} |"
+        )
+    return "\n".join(rows) + "\n"
