@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 from declutter.agents.base import Action, Agent, Observation
 from declutter.agents.oracle.ground_truth import GroundTruth
@@ -18,6 +18,14 @@ from declutter.tasks.settings import TaskSetting
 
 
 @dataclass
+class EpisodeRecorder:
+    """Collects the pictures of one episode for demos: goal image and a frame per decision."""
+
+    goal: object = None
+    frames: list = field(default_factory=list)
+
+
+@dataclass
 class EpisodeJob:
     setting: TaskSetting
     seed: int
@@ -26,7 +34,9 @@ class EpisodeJob:
     objects: str
 
 
-def observe(world: World, ep: Episode, prim: Primitives, step: int, render: bool) -> tuple[Observation, CameraImage | None]:
+def observe(
+    world: World, ep: Episode, prim: Primitives, step: int, render: bool
+) -> tuple[Observation, CameraImage | None]:
     image = world.render() if render else None
     g = ep.goal_image
     obs = Observation(
@@ -61,10 +71,10 @@ def run_episode(
     pool: list[ObjectModel],
     seed: int,
     index: int,
-    frames: list | None = None,
+    recorder: EpisodeRecorder | None = None,
 ) -> dict:
-    """Play one episode and return its JSON record. ``frames`` collects camera images if given."""
-    t0 = time.time()
+    """Play one episode and return its JSON record; ``recorder`` collects images if given."""
+    t0, sim0 = time.time(), world.sim_steps
     record: dict = {"setting": setting.name, "seed": seed, "episode": index, "agent": agent.name}
     try:
         ep = SceneSampler(world, setting, pool).sample(seed, index)
@@ -72,11 +82,13 @@ def run_episode(
         record.update(failure="scene_rejected", detail=str(exc), completed=False, wall_time_s=time.time() - t0)
         return record
     prim = Primitives(world)
+    if recorder is not None:
+        recorder.goal = ep.goal_image.rgb
     agent.reset(GroundTruth(world, ep) if not agent.needs_images or "oracle" in agent.name else None)
     lower_bound = planning_step_lower_bound(world, ep)
     counts = {"grasp": 0, "push": 0, "place": 0, "place_in_bin": 0}
     grasp_ok, steps, failure, decide_s = 0, 0, None, 0.0
-    render = agent.needs_images or frames is not None
+    render = agent.needs_images or recorder is not None
     try:
         while True:
             if not prim.holding() and is_complete(world, ep):
@@ -85,8 +97,8 @@ def run_episode(
                 failure = "step_budget"
                 break
             obs, image = observe(world, ep, prim, steps, render)
-            if frames is not None and image is not None:
-                frames.append(image.rgb)
+            if recorder is not None and image is not None:
+                recorder.frames.append(image.rgb)
             t = time.time()
             action = agent.act(obs)
             decide_s += time.time() - t
@@ -120,10 +132,9 @@ def run_episode(
         density=ep.density,
         swaps=len(ep.swap_pairs),
         decision_s=decide_s,
-        sim_steps=world.sim_steps,
+        sim_steps=world.sim_steps - sim0,
         wall_time_s=time.time() - t0,
     )
-    if frames is not None:
-        frames.append(world.render().rgb)
-        record["_final_image"] = True
+    if recorder is not None:
+        recorder.frames.append(world.render().rgb)
     return record

@@ -54,6 +54,11 @@ def read_episodes(path: Path) -> list[dict]:
     return out
 
 
+def dumps(record: dict, **kw) -> str:
+    """JSON with numpy scalars turned into Python numbers."""
+    return json.dumps(record, default=lambda o: o.item() if hasattr(o, "item") else str(o), **kw)
+
+
 def atomic_write(path: Path, text: str) -> None:
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
@@ -94,21 +99,26 @@ def summarize(records: list[dict], setting: str, agent: str, parts: dict) -> dic
     }
 
 
-def evaluate(setting, agent: str, episodes: int, seed: int, workers: int, out: Path, objects: str, progress=True) -> dict:
+def evaluate(
+    setting, agent: str, episodes: int, seed: int, workers: int, out: Path, objects: str, progress=True
+) -> dict:
     """Run (or finish) ``episodes`` episodes of one setting into ``out``; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
     existing = [r for r in read_episodes(path) if r.get("seed") == seed and r.get("setting") == setting.name]
     done = {r["episode"] for r in existing}
     # Rewrite the file without any torn last line before appending.
-    atomic_write(path, "".join(json.dumps(r) + "\n" for r in read_episodes(path)))
+    atomic_write(path, "".join(dumps(r) + "\n" for r in read_episodes(path)))
     jobs = [EpisodeJob(setting, seed, i, agent, objects) for i in range(episodes) if i not in done]
     executor = make_executor(min(workers, max(1, len(jobs))))
     records = existing[:]
     try:
-        with open(path, "a") as fh, tqdm(total=episodes, initial=len(done), desc=setting.name, disable=not progress) as bar:
+        with (
+            open(path, "a") as fh,
+            tqdm(total=episodes, initial=len(done), desc=setting.name, disable=not progress) as bar,
+        ):
             for rec in executor.imap_unordered(_run_job, jobs):
-                fh.write(json.dumps(rec) + "\n")
+                fh.write(dumps(rec) + "\n")
                 fh.flush()
                 os.fsync(fh.fileno())
                 records.append(rec)
@@ -120,7 +130,7 @@ def evaluate(setting, agent: str, episodes: int, seed: int, workers: int, out: P
     parts = {"agent": agent, "objects": objects, "ground_truth": "everything" if agent == "oracle" else "none"}
     summary = summarize(records, setting.name, agent, parts)
     summary.update(seed=seed, objects=objects, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    atomic_write(out / "summary.json", dumps(summary, indent=2) + "\n")
     return summary
 
 

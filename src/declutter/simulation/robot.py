@@ -52,9 +52,7 @@ class Panda:
         self.lower = np.array([self.p.getJointInfo(self.body, j)[8] for j in ARM_JOINTS])
         self.upper = np.array([self.p.getJointInfo(self.body, j)[9] for j in ARM_JOINTS])
         for j in FINGER_JOINTS:
-            self.p.changeDynamics(
-                self.body, j, lateralFriction=self.cfg.finger_friction, spinningFriction=0.003
-            )
+            self.p.changeDynamics(self.body, j, lateralFriction=self.cfg.finger_friction, spinningFriction=0.003)
         # The yaw offset between hand frame and closing axis, measured once from the fingers.
         self.reset_home()
         self._yaw_offset = 0.0

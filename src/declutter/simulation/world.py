@@ -54,15 +54,19 @@ class World:
     def __init__(self, config: WorldConfig | None = None):
         self.cfg = config or WorldConfig()
         self.p = BulletClient(connection_mode=pb.DIRECT)
+        self.camera = Camera(self.p, self.cfg.camera)
+        self.sim_steps = 0
+        self.reset_scene()
+
+    def reset_scene(self) -> None:
+        """Rebuild the simulation from nothing, so an episode never depends on earlier ones."""
+        self.p.resetSimulation()
         self.p.setGravity(0, 0, -9.81)
         self.p.setTimeStep(self.cfg.time_step)
-        self.sim_steps = 0
         self.table = self._make_table()
         self.bin_bodies = self._make_bin()
         self.robot = Panda(self.p, self.cfg.robot, step_fn=self.step)
-        self.camera = Camera(self.p, self.cfg.camera)
         self.objects: dict[int, ObjectModel] = {}
-        self._state_id: int | None = None
 
     # ----------------------------------------------------------------- building
     def _box(self, half, pos, rgba, mass=0.0):
@@ -180,12 +184,6 @@ class World:
         """Fell off the table (below its surface)."""
         pos, _ = self.pose(body)
         return bool(pos[2] < -0.05)
-
-    def save_state(self) -> int:
-        return self.p.saveState()
-
-    def restore_state(self, state_id: int) -> None:
-        self.p.restoreState(stateId=state_id)
 
     def contacts_with_arm(self) -> list[int]:
         """Bodies touching the arm links other than the hand and fingers (a collision)."""

@@ -107,9 +107,9 @@ def episode_metrics(world: World, ep: Episode) -> EpisodeMetrics:
         completed=is_complete(world, ep),
         position_error_cm=float(np.mean([d for d, _ in errs]) * 100) if errs else 0.0,
         rotation_error_deg=float(np.mean(rot)) if rot else math.nan,
-        targets_placed=sum(d < COMPLETION_RADIUS for d, _ in errs),
+        targets_placed=int(sum(d < COMPLETION_RADIUS for d, _ in errs)),
         targets=len(ep.targets),
-        non_targets_in_bin=sum(world.in_bin(b) for b in ep.non_targets),
+        non_targets_in_bin=int(sum(world.in_bin(b) for b in ep.non_targets)),
         non_targets=len(ep.non_targets),
-        objects_lost=sum(world.lost(b) for b in ep.bodies),
+        objects_lost=int(sum(world.lost(b) for b in ep.bodies)),
     )

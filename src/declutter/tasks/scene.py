@@ -116,8 +116,7 @@ class SceneSampler:
 
     def _sample_once(self, rng, seed, index) -> Episode:
         s, world = self.setting, self.world
-        world.clear_objects()
-        world.robot.reset_home()
+        world.reset_scene()
         n = int(rng.integers(s.objects[0], s.objects[1] + 1))
         if s.targets is None:
             n_t = n

@@ -72,7 +72,7 @@ def plan_grasps(
 
 def _fingers_free(target, obstacles, center, yaw, u0, v0, tip) -> bool:
     """No point (other objects, or the target outside the jaw) inside the fingers or hand."""
-    for pts, is_target in ((obstacles, False), (target, True)):
+    for pts in (obstacles, target):
         if len(pts) == 0:
             continue
         uv = _frame(pts[:, :2], center, yaw)

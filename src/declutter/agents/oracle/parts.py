@@ -67,7 +67,9 @@ class OracleGrasper(_OraclePart, Grasper):
         tries = self.tries.get(key, 0)
         if tries >= 4 and not allow_push:
             return None
-        candidates = [g for g in plan_grasps(gt.points(obj), obstacles, pos[:2]) if robot.reachable([g.x, g.y, g.z], g.yaw)]
+        candidates = [
+            g for g in plan_grasps(gt.points(obj), obstacles, pos[:2]) if robot.reachable([g.x, g.y, g.z], g.yaw)
+        ]
         if candidates and tries < 4:
             g = candidates[tries % len(candidates)]
             self.tries[key] = tries + 1
@@ -88,7 +90,9 @@ class OracleGrasper(_OraclePart, Grasper):
             extent = float(((pts[:, :2] - center) @ d).min())  # behind the object (negative)
             start = center + (extent - 0.025) * d
             end_center = center + (PUSH_LENGTH - 0.025) * d
-            if not (ws[0, 0] + 0.03 < end_center[0] < ws[0, 1] - 0.03 and ws[1, 0] + 0.03 < end_center[1] < ws[1, 1] - 0.03):
+            if not (
+                ws[0, 0] + 0.03 < end_center[0] < ws[0, 1] - 0.03 and ws[1, 0] + 0.03 < end_center[1] < ws[1, 1] - 0.03
+            ):
                 continue
             if len(obstacles):
                 near_start = np.linalg.norm(obstacles[:, :2] - start, axis=1) < 0.02
@@ -99,7 +103,9 @@ class OracleGrasper(_OraclePart, Grasper):
                 score = float((tree_d < 0.02).sum())
             else:
                 score = 0.0
-            if score < best_score and gt.world.robot.reachable([start[0], start[1], 0.03], (yaw + math.pi / 2) % math.pi):
+            if score < best_score and gt.world.robot.reachable(
+                [start[0], start[1], 0.03], (yaw + math.pi / 2) % math.pi
+            ):
                 best, best_score = Action("push", float(start[0]), float(start[1]), yaw, info={"object": obj}), score
         return best
 

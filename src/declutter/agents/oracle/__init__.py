@@ -1,0 +1,1 @@
+"""declutter.agents.oracle"""

@@ -1,0 +1,28 @@
+import pytest
+
+from declutter.cli.main import main
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["eval", "--setting", "nope", "--episodes", "1"], "unknown setting"),
+        (["eval", "--agent", "nobody", "--episodes", "1"], "unknown agent"),
+        (["eval", "--episodes", "-3"], "--episodes must be >= 0"),
+        (["eval", "--objects", "/no/such/folder", "--episodes", "1"], "objects folder does not exist"),
+        (["eval", "--out", "/proc/forbidden/out", "--episodes", "1"], "cannot create output folder"),
+    ],
+)
+def test_bad_input_is_one_line_and_nonzero(argv, message, capsys, tmp_path):
+    if "--out" not in argv:
+        argv = argv + ["--out", str(tmp_path / "o")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "o" / "summary.json").exists()
+
+
+def test_empty_objects_folder(tmp_path, capsys):
+    (tmp_path / "objs").mkdir()
+    assert main(["eval", "--objects", str(tmp_path / "objs"), "--episodes", "1", "--out", str(tmp_path / "o")]) == 2
+    assert "no valid object URDF" in capsys.readouterr().err

@@ -1,0 +1,36 @@
+import json
+
+from declutter.evaluation.runner import evaluate, read_episodes
+from declutter.tasks.settings import TaskSetting
+
+TINY = TaskSetting("rot", (3, 3), None, max_steps=8)
+
+
+def _strip(path):
+    out = []
+    for r in read_episodes(path):
+        r = {k: v for k, v in r.items() if k not in ("wall_time_s", "decision_s")}
+        out.append(json.dumps(r, sort_keys=True))
+    return sorted(out)
+
+
+def test_same_seed_same_episodes_and_resume(tmp_path):
+    a = evaluate(TINY, "oracle", 2, 5, 1, tmp_path / "a", "test", progress=False)
+    evaluate(TINY, "oracle", 1, 5, 1, tmp_path / "b", "test", progress=False)
+    b = evaluate(TINY, "oracle", 2, 5, 1, tmp_path / "b", "test", progress=False)  # resumes
+    assert _strip(tmp_path / "a" / "episodes.jsonl") == _strip(tmp_path / "b" / "episodes.jsonl")
+    assert a["episodes"] == b["episodes"] == 2
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    for key in (
+        "setting",
+        "agent",
+        "episodes",
+        "completion_rate",
+        "position_error_cm",
+        "rotation_error_deg",
+        "planning_steps",
+        "steps_over_lower_bound",
+        "grasp_success_rate",
+        "seconds_per_step",
+    ):
+        assert key in summary

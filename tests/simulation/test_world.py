@@ -1,0 +1,51 @@
+import math
+
+import numpy as np
+import pytest
+
+from declutter.agents.oracle.grasp_planner import plan_grasps
+from declutter.simulation.objects import ObjectSetError, resolve_objects
+from declutter.simulation.primitives import Primitives
+
+
+def test_object_sets_are_disjoint_and_symmetries_known():
+    train, test = resolve_objects("train"), resolve_objects("test")
+    assert train and test
+    assert not {m.name for m in train} & {m.name for m in test}
+    assert {m.symmetry for m in train + test} <= {"none", "2-fold", "4-fold", "continuous"}
+
+
+def test_bad_object_folders(tmp_path):
+    with pytest.raises(ObjectSetError, match="does not exist"):
+        resolve_objects(tmp_path / "missing")
+    with pytest.raises(ObjectSetError, match="no valid object URDF"):
+        resolve_objects(tmp_path)
+
+
+def test_heightmap_of_a_known_box(world):
+    """A 6 cm cube at a known spot reads 6 cm high there and 0 on empty table."""
+    half = 0.03
+    world._box([half] * 3, [0.5, 0.0, half], [1, 0, 0, 1])
+    _, height = world.heightmap(world.render())
+    r, c = world.cfg.workspace.to_pixel(0.5, 0.0)
+    assert height[r - 5 : r + 5, c - 5 : c + 5].mean() == pytest.approx(0.06, abs=0.003)
+    r2, c2 = world.cfg.workspace.to_pixel(0.35, -0.15)
+    assert height[r2, c2] == pytest.approx(0.0, abs=0.003)
+
+
+def test_one_physical_grasp_and_place(world):
+    model = next(m for m in resolve_objects("test") if m.name == "061_foam_brick")
+    body = world.add_object(model, 0.5, -0.05, 0.3)
+    world.settle()
+    prim = Primitives(world)
+    pos, _ = world.pose(body)
+    g = plan_grasps(world.surface_points(body), np.zeros((0, 3)), pos[:2])[0]
+    result = prim.grasp(g.x, g.y, g.yaw, g.z)
+    assert result.success and prim.holding()
+    assert world.pose(body)[0][2] > model.origin_height + 0.1  # lifted by the fingers
+    gpos, gyaw = world.robot.grasp_target_pose()
+    place = prim.place(gpos[0] + 0.1, gpos[1] + 0.1, gyaw)
+    world.settle()
+    assert place.success and not prim.holding()
+    after = world.planar_pose(body)
+    assert math.hypot(after.x - (pos[0] + 0.1), after.y - (pos[1] + 0.1)) < 0.02
