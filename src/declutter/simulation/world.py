@@ -106,10 +106,6 @@ class World:
         self.p.removeBody(body)
         del self.objects[body]
 
-    def clear_objects(self) -> None:
-        for body in list(self.objects):
-            self.remove_object(body)
-
     def close(self) -> None:
         try:
             self.p.disconnect()
