@@ -139,9 +139,8 @@ class OraclePlacer(_OraclePart, Placer):
         rel = np.array([c * dx - s * dy, s * dx + c * dy])
         dyaw = obj.yaw - gyaw
         order = w.objects[body].symmetry_order if symmetric else 1
+        # Continuous symmetry (order 0): keep the object's current yaw.
         options = [yaw + 2 * math.pi * k / order for k in range(order)] if order > 0 else [gyaw + dyaw]
-        if order == 0:
-            options = [gyaw + dyaw]  # continuous symmetry: keep the current yaw
         cands = []
         for goal_yaw in options:
             for turn in (0.0, 2 * math.pi, -2 * math.pi):
