@@ -49,6 +49,7 @@ class Agent(ABC):
 
     name = "agent"
     needs_images = True  # False lets the runner skip rendering for agents that never look
+    uses_ground_truth = False  # True only for oracle agents: the runner hands them GroundTruth
 
     def reset(self, ground_truth=None) -> None:
         """Start of an episode; ``ground_truth`` is given to oracle agents only."""
@@ -83,7 +84,9 @@ class ModularAgent(Agent):
 
     def __init__(self, sequencer: Sequencer, grasper: Grasper, placer: Placer, name: str = "modular"):
         self.sequencer, self.grasper, self.placer, self.name = sequencer, grasper, placer, name
-        self.needs_images = any(getattr(p, "needs_images", True) for p in (sequencer, grasper, placer))
+        parts = (sequencer, grasper, placer)
+        self.needs_images = any(getattr(p, "needs_images", True) for p in parts)
+        self.uses_ground_truth = any(getattr(p, "uses_ground_truth", False) for p in parts)
 
     def reset(self, ground_truth=None) -> None:
         for part in (self.sequencer, self.grasper, self.placer):

@@ -54,7 +54,9 @@ def observe(
 
 def execute(prim: Primitives, action: Action):
     if action.primitive == "grasp":
-        return prim.grasp(action.x, action.y, action.yaw, action.z if action.z is not None else 0.02)
+        if action.z is None:
+            return prim.grasp(action.x, action.y, action.yaw)
+        return prim.grasp(action.x, action.y, action.yaw, action.z)
     if action.primitive == "push":
         return prim.push(action.x, action.y, action.yaw)
     if action.primitive == "place":
@@ -84,7 +86,7 @@ def run_episode(
     prim = Primitives(world)
     if recorder is not None:
         recorder.goal = ep.goal_image.rgb
-    agent.reset(GroundTruth(world, ep) if not agent.needs_images or "oracle" in agent.name else None)
+    agent.reset(GroundTruth(world, ep) if agent.uses_ground_truth else None)
     lower_bound = planning_step_lower_bound(world, ep)
     counts = {"grasp": 0, "push": 0, "place": 0, "place_in_bin": 0}
     grasp_ok, steps, failure, decide_s = 0, 0, None, 0.0

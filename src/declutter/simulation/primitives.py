@@ -11,13 +11,14 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
+from declutter.simulation.robot import FINGERTIP_BELOW_TARGET, Panda
 from declutter.simulation.world import World
 
 SAFE_Z = 0.32  # grasp-target height for moves above the clutter
 PARK = (0.18, 0.0, 0.45)  # out of the camera's view of the workspace
 HELD_GAP = 0.004  # finger gap (m) above which something is between the fingers
 PUSH_LENGTH = 0.10
+CARRY_YAW_STEP = 0.03  # rad of wrist turn per waypoint while carrying (~2.4 rad/s)
 
 
 @dataclass
@@ -34,8 +35,30 @@ class PrimitiveResult:
 
 
 def normalize_grasp_yaw(yaw: float) -> float:
-    """A parallel-jaw grasp at yaw and yaw + pi is the same; keep the wrist mid-range."""
-    return yaw % math.pi
+    """A parallel-jaw grasp at yaw and yaw + pi is the same for the fingers, not for the wrist.
+
+    A yaw the wrist can turn to is kept (it decides how the object sits in the hand, and so
+    which place yaws are reachable later); any other is folded into [0, pi).
+    """
+    return yaw if Panda.wrist_can_turn_to(yaw) else yaw % math.pi
+
+
+def push_path(x: float, y: float, yaw: float, length: float = PUSH_LENGTH) -> tuple[tuple, tuple, float, float]:
+    """(start, end, finger yaw, fingertip-target height) of a straight push along ``yaw``."""
+    end = (x + length * math.cos(yaw), y + length * math.sin(yaw))
+    finger_yaw = (yaw + math.pi / 2) % math.pi  # fingers across the push: a wide paddle
+    return (x, y), end, finger_yaw, FINGERTIP_BELOW_TARGET + 0.012
+
+
+def reachable_from_above(robot: Panda, x: float, y: float, yaw: float, z: float) -> bool:
+    """The arm reaches the pose and the safe height straight above it."""
+    return robot.reachable([x, y, z], yaw) and robot.reachable([x, y, SAFE_Z], yaw)
+
+
+def push_reachable(robot: Panda, x: float, y: float, yaw: float, length: float = PUSH_LENGTH) -> bool:
+    """The check :meth:`Primitives.push` makes before it moves, for planners to call first."""
+    start, end, finger_yaw, z = push_path(x, y, yaw, length)
+    return reachable_from_above(robot, *start, finger_yaw, z) and reachable_from_above(robot, *end, finger_yaw, z)
 
 
 class Primitives:
@@ -62,9 +85,6 @@ class Primitives:
             self.robot.move_to([pos[0], pos[1], SAFE_Z], yaw, slow=True)
         self.robot.move_to(PARK, math.pi / 2)
 
-    def _reachable(self, x, y, yaw, z) -> bool:
-        return self.robot.reachable([x, y, z], yaw) and self.robot.reachable([x, y, SAFE_Z], yaw)
-
     # ----------------------------------------------------------------- primitives
     def grasp(self, x: float, y: float, yaw: float, z: float = 0.02) -> PrimitiveResult:
         """Top-down grasp with the fingertips at height ``z - 0.011`` above the table."""
@@ -74,7 +94,7 @@ class Primitives:
         params = {"x": x, "y": y, "yaw": yaw, "z": z}
         if self.holding():
             return self._result("grasp", False, "already_holding", params, start)
-        if not self._reachable(x, y, yaw, z):
+        if not reachable_from_above(self.robot, x, y, yaw, z):
             return self._result("grasp", False, "ik_failed", params, start)
         self.robot.open_gripper(steps=10)
         self.robot.move_to([x, y, SAFE_Z], yaw)
@@ -96,10 +116,8 @@ class Primitives:
         params = {"x": x, "y": y, "yaw": yaw}
         if self.holding():
             return self._result("push", False, "already_holding", params, start)
-        z = FINGERTIP_BELOW_TARGET + 0.012
-        end = (x + length * math.cos(yaw), y + length * math.sin(yaw))
-        finger_yaw = normalize_grasp_yaw(yaw + math.pi / 2)  # fingers across the push: a wide paddle
-        if not (self._reachable(x, y, finger_yaw, z) and self._reachable(*end, finger_yaw, z)):
+        _, end, finger_yaw, z = push_path(x, y, yaw, length)
+        if not push_reachable(self.robot, x, y, yaw, length):
             return self._result("push", False, "ik_failed", params, start)
         self.robot.close_gripper(steps=20)
         self.robot.move_to([x, y, SAFE_Z], finger_yaw)
@@ -119,9 +137,10 @@ class Primitives:
             self.park()
             return self._result("place", False, "not_holding", params, start)
         z = self.grasp_z + 0.008
-        if not self._reachable(x, y, yaw, z):
+        if not reachable_from_above(self.robot, x, y, yaw, z):
             return self._result("place", False, "ik_failed", params, start)
-        self.robot.move_to([x, y, SAFE_Z], yaw)
+        # Carry gently: a tall object held near its top swings out under fast wrist turns.
+        self.robot.move_to([x, y, SAFE_Z], yaw, slow=True, yaw_step=CARRY_YAW_STEP)
         self.robot.move_to([x, y, z], yaw, slow=True)
         dropped = not self.holding()
         self.robot.open_gripper(steps=30)

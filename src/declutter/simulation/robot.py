@@ -20,8 +20,11 @@ GRASP_LINK = 11
 HOME_JOINTS = (0.0, -0.7, 0.0, -2.4, 0.0, 1.7, 0.785)
 FINGER_OPEN = 0.04  # per finger, metres: 8 cm opening
 FINGERTIP_BELOW_TARGET = 0.011  # fingertips reach this far below the grasp-target link
-NEUTRAL_YAW = math.pi / 2  # closing-axis yaw at the home pose, mid-way in the wrist's range
-WRIST_YAW_RANGE = 2.5  # |yaw - NEUTRAL_YAW| the wrist joint can turn to, with margin
+NEUTRAL_YAW = math.pi / 2  # closing-axis yaw at the home pose
+# Closing-axis yaws the last joint (+-2.97 rad, 0.79 at home) turns to without wrapping, with a
+# margin; measured with ``reachable`` over the workspace. The window is wider than pi, so any
+# grasp has an equivalent yaw inside it.
+WRIST_YAW_WINDOW = (-0.45, 4.6)
 
 
 @dataclass
@@ -29,6 +32,8 @@ class RobotConfig:
     base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     finger_force: float = 40.0
     finger_friction: float = 1.5
+    # Bullet multiplies the two bodies' spinning frictions (YCB: 0.001): 10 gives ~1 cm of pad torsion.
+    finger_spinning_friction: float = 10.0
     arm_force: float = 240.0
     step_per_waypoint: int = 3
     waypoint_spacing: float = 0.012  # metres between IK targets on a straight move
@@ -52,7 +57,18 @@ class Panda:
         self.lower = np.array([self.p.getJointInfo(self.body, j)[8] for j in ARM_JOINTS])
         self.upper = np.array([self.p.getJointInfo(self.body, j)[9] for j in ARM_JOINTS])
         for j in FINGER_JOINTS:
-            self.p.changeDynamics(self.body, j, lateralFriction=self.cfg.finger_friction, spinningFriction=0.003)
+            self.p.changeDynamics(
+                self.body,
+                j,
+                lateralFriction=self.cfg.finger_friction,
+                spinningFriction=self.cfg.finger_spinning_friction,
+            )
+        # The real Franka hand couples its fingers mechanically; without this gear the two
+        # force-saturated fingers let a held object drift freely along the closing axis.
+        gear = self.p.createConstraint(
+            self.body, FINGER_JOINTS[0], self.body, FINGER_JOINTS[1], self.p.JOINT_GEAR, [1, 0, 0], [0, 0, 0], [0, 0, 0]
+        )
+        self.p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50)
         # The yaw offset between hand frame and closing axis, measured once from the fingers.
         self.reset_home()
         self._yaw_offset = 0.0
@@ -130,18 +146,18 @@ class Panda:
             forces=[self.cfg.finger_force] * 2,
         )
 
-    def move_to(self, pos, yaw: float, slow: bool = False, settle_steps: int = 120) -> bool:
+    def move_to(self, pos, yaw: float, slow: bool = False, settle_steps: int = 120, yaw_step: float = 0.08) -> bool:
         """Straight Cartesian move of the grasp target; False if the pose is not reached.
 
         ``yaw`` is absolute (not wrapped): the wrist turns from the commanded yaw to it
-        literally, so callers keep it within ``NEUTRAL_YAW +- WRIST_YAW_RANGE``.
+        literally, so callers keep it within ``WRIST_YAW_WINDOW``.
         """
         start, _ = self.grasp_target_pose()
         start_yaw = self.yaw_cmd
         pos = np.asarray(pos, dtype=float)
         spacing = self.cfg.slow_spacing if slow else self.cfg.waypoint_spacing
         dyaw = yaw - start_yaw
-        n = max(1, int(np.ceil(max(np.linalg.norm(pos - start) / spacing, abs(dyaw) / 0.08))))
+        n = max(1, int(np.ceil(max(np.linalg.norm(pos - start) / spacing, abs(dyaw) / yaw_step))))
         for i in range(1, n + 1):
             t = i / n
             q = self.ik(start + t * (pos - start), start_yaw + t * dyaw)
@@ -166,7 +182,7 @@ class Panda:
 
     @staticmethod
     def wrist_can_turn_to(yaw: float) -> bool:
-        return abs(yaw - NEUTRAL_YAW) <= WRIST_YAW_RANGE
+        return WRIST_YAW_WINDOW[0] <= yaw <= WRIST_YAW_WINDOW[1]
 
     def reachable(self, pos, yaw: float) -> bool:
         """Whether IK reaches the pose (1 cm, 3 degrees); kinematics only, state restored."""

@@ -15,8 +15,12 @@ import numpy as np
 from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
 
 MAX_WIDTH = 0.072  # widest span the 8 cm opening closes on reliably
-FINGER_INNER, FINGER_OUTER, FINGER_HALF_DEPTH = 0.041, 0.056, 0.012
-HAND_HALF_LENGTH, HAND_HALF_DEPTH, HAND_ABOVE_TIPS = 0.11, 0.035, 0.052
+FINGER_HALF_DEPTH = 0.012  # half the finger pad: the slab of the object the fingers close on
+# Keep-out boxes around the open gripper, in the grasp frame (u: closing axis, v: across it),
+# heights above the fingertips; from the Panda links' bounding boxes (``panda.urdf``).
+FINGER_INNER, FINGER_OUTER, FINGER_CLEAR_DEPTH = 0.040, 0.070, 0.015
+HAND_HALF_LENGTH, HAND_HALF_DEPTH, HAND_ABOVE_TIPS = 0.11, 0.038, 0.044
+WRIST_RADIUS, WRIST_ABOVE_TIPS = 0.125, 0.108  # link 7's flange and link 6 above it
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,7 @@ def plan_grasps(
             u0 = 0.5 * (su.max() + su.min())
             slab_top = float(sz.max())
             tip = max(0.003, slab_top - 0.035, 0.5 * slab_top - 0.004)
-            if not _fingers_free(target, obstacles, center, yaw, u0, v0, tip):
+            if gripper_hits(obstacles, center, yaw, u0, v0, tip) or gripper_hits(target, center, yaw, u0, v0, tip):
                 continue
             c, s = math.cos(yaw), math.sin(yaw)
             gx, gy = center[0] + u0 * c - v0 * s, center[1] + u0 * s + v0 * c
@@ -70,15 +74,16 @@ def plan_grasps(
     return out
 
 
-def _fingers_free(target, obstacles, center, yaw, u0, v0, tip) -> bool:
-    """No point (other objects, or the target outside the jaw) inside the fingers or hand."""
-    for pts in (obstacles, target):
-        if len(pts) == 0:
-            continue
-        uv = _frame(pts[:, :2], center, yaw)
-        du, dv, z = np.abs(uv[:, 0] - u0), np.abs(uv[:, 1] - v0), pts[:, 2]
-        fingers = (du > FINGER_INNER) & (du < FINGER_OUTER) & (dv < FINGER_HALF_DEPTH) & (z > tip + 0.002)
-        hand = (du < HAND_HALF_LENGTH) & (dv < HAND_HALF_DEPTH) & (z > tip + HAND_ABOVE_TIPS)
-        if fingers.any() or hand.any():
-            return False
-    return True
+def gripper_hits(points: np.ndarray, center, yaw: float, u0: float, v0: float, tip: float) -> bool:
+    """Whether any point lies inside the open fingers, the hand or the wrist of a top-down gripper.
+
+    The gripper sits at ``center`` + (u0, v0) in the frame turned by ``yaw``, fingertips at ``tip``.
+    """
+    if len(points) == 0:
+        return False
+    uv = _frame(points[:, :2], np.asarray(center), yaw)
+    du, dv, z = np.abs(uv[:, 0] - u0), np.abs(uv[:, 1] - v0), points[:, 2]
+    fingers = (du > FINGER_INNER) & (du < FINGER_OUTER) & (dv < FINGER_CLEAR_DEPTH) & (z > tip + 0.002)
+    hand = (du < HAND_HALF_LENGTH) & (dv < HAND_HALF_DEPTH) & (z > tip + HAND_ABOVE_TIPS)
+    wrist = (du**2 + dv**2 < WRIST_RADIUS**2) & (z > tip + WRIST_ABOVE_TIPS)
+    return bool(fingers.any() or hand.any() or wrist.any())

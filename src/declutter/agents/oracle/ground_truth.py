@@ -16,9 +16,11 @@ class GroundTruth:
         self.world, self.episode = world, episode
 
     def active(self) -> list[int]:
-        """Objects still on the table and inside the arm's workspace (+5 cm)."""
-        w = self.world
-        return [b for b in self.episode.bodies if not w.lost(b) and not w.in_bin(b) and w.in_workspace(b, 0.05)]
+        """Objects that may still need a move: not fallen off the table, and not a non-target
+        already in the bin. A target that strayed (into the bin, off the workspace) stays, so
+        the oracle goes back for it; the grasper's reachability check decides what it can do."""
+        w, ep = self.world, self.episode
+        return [b for b in ep.bodies if not w.lost(b) and (self.is_target(b) or not w.in_bin(b))]
 
     def is_target(self, body: int) -> bool:
         return body in self.episode.goal_poses

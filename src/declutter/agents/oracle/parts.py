@@ -11,15 +11,19 @@ import math
 import numpy as np
 
 from declutter.agents.base import Action, Grasper, ModularAgent, Observation, Placer, Sequencer
-from declutter.agents.oracle.grasp_planner import plan_grasps
+from declutter.agents.oracle.grasp_planner import gripper_hits, plan_grasps
 from declutter.agents.oracle.ground_truth import GroundTruth
-from declutter.simulation.primitives import PUSH_LENGTH
+from declutter.simulation.primitives import PUSH_LENGTH, push_reachable, reachable_from_above
+from declutter.simulation.robot import FINGERTIP_BELOW_TARGET, NEUTRAL_YAW, Panda
 from declutter.tasks import footprint as fp
 from declutter.tasks.metrics import blocking_edges
+
+PLACE_CHECK_Z = 0.05  # grasp-target height at which planners check that a place is reachable
 
 
 class _OraclePart:
     needs_images = False
+    uses_ground_truth = True
 
     def reset(self, ground_truth: GroundTruth | None) -> None:
         if ground_truth is None:
@@ -28,7 +32,8 @@ class _OraclePart:
 
 
 class OracleSequencer(_OraclePart, Sequencer):
-    """Free goals first, then blockers of goals, then the other non-targets, then buffer moves."""
+    """Free goals first (low objects before tall ones), then blockers of goals, then the other
+    non-targets, then buffer moves."""
 
     def order(self, obs: Observation) -> list[int]:
         gt = self.gt
@@ -36,54 +41,110 @@ class OracleSequencer(_OraclePart, Sequencer):
         movers = [b for b in active if gt.is_target(b) and not gt.done(b)]
         non_targets = [b for b in active if not gt.is_target(b)]
         # Targets that sit outside the workspace count as movers too (lost ones are gone).
-        free = [t for t in movers if not gt.goal_blockers(t)]
+        # Low objects first: a tall one set down early stands where the wrist passes later.
+        free = sorted((t for t in movers if not gt.goal_blockers(t)), key=lambda t: float(gt.points(t)[:, 2].max()))
         blocking = {b for t in movers for b in gt.goal_blockers(t)}
         nt_blocking = [b for b in non_targets if b in blocking]
         nt_rest = [b for b in non_targets if b not in blocking]
-        cyclic = [t for t in movers if t not in free]
+        # A target whose goal is taken moves (to a buffer) only if it blocks a goal itself;
+        # one that blocks nothing waits, so nothing is shuffled from buffer to buffer.
+        cyclic = [t for t in movers if t not in free and t in blocking]
         # Among targets waiting on each other, move first the one blocking the most goals.
         edges = blocking_edges(gt.world, gt.episode, movers)
         cyclic.sort(key=lambda t: -sum(1 for a, b in edges if b == t))
         return free + nt_blocking + nt_rest + cyclic
 
 
+def place_options(obj_pose, grip_xy, grip_yaw: float, goal_x: float, goal_y: float, goal_yaw: float, order: int):
+    """Gripper poses (x, y, yaw) that set an object held at this grip down at the goal pose.
+
+    Every yaw the symmetry allows is tried, in the one turn of the wrist window that fits;
+    continuous symmetry (order 0) keeps the object's yaw. Least wrist turn first.
+    """
+    c, s = math.cos(-grip_yaw), math.sin(-grip_yaw)
+    dx, dy = obj_pose.x - grip_xy[0], obj_pose.y - grip_xy[1]
+    rel = (c * dx - s * dy, s * dx + c * dy)  # object in the gripper frame
+    dyaw = obj_pose.yaw - grip_yaw
+    yaws = [goal_yaw + 2 * math.pi * k / order for k in range(order)] if order > 0 else [obj_pose.yaw]
+    out = []
+    for object_yaw in yaws:
+        for turn in (-2 * math.pi, 0.0, 2 * math.pi, 4 * math.pi, -4 * math.pi):
+            gy = object_yaw - dyaw + turn
+            if Panda.wrist_can_turn_to(gy):
+                cy, sy = math.cos(gy), math.sin(gy)
+                out.append((goal_x - (cy * rel[0] - sy * rel[1]), goal_y - (sy * rel[0] + cy * rel[1]), gy))
+    return sorted(out, key=lambda o: abs(o[2] - grip_yaw))
+
+
 class OracleGrasper(_OraclePart, Grasper):
     """Best collision-free top-down grasp on true geometry; pushes when none fits.
 
-    It remembers how often it tried each object where it lies; after a miss it tries the next
-    candidate, and after four misses it pushes.
+    For a target whose goal is free it prefers a grasp from which the wrist can turn the object
+    to its goal yaw. It remembers how often it tried each object where it lies: after a miss it
+    tries the next candidate, after four misses it pushes, and a push that left the object where
+    it was is not repeated.
     """
+
+    MAX_TRIES = 4
 
     def reset(self, ground_truth: GroundTruth | None) -> None:
         super().reset(ground_truth)
-        self.tries: dict[int, int] = {}
+        self.tries: dict[tuple, int] = {}
+        self.pushes: dict[tuple, int] = {}
 
     def plan(self, obs: Observation, obj: int, allow_push: bool = False) -> Action | None:
-        gt, robot = self.gt, self.gt.world.robot
+        gt = self.gt
         others = [b for b in gt.active() if b != obj]
         obstacles = np.concatenate([gt.points(b) for b in others]) if others else np.zeros((0, 3))
         pos, _ = gt.world.pose(obj)
         key = (obj, round(float(pos[0]), 2), round(float(pos[1]), 2))  # a moved object starts afresh
         tries = self.tries.get(key, 0)
-        if tries >= 4 and not allow_push:
-            return None
-        candidates = [
-            g for g in plan_grasps(gt.points(obj), obstacles, pos[:2]) if robot.reachable([g.x, g.y, g.z], g.yaw)
-        ]
-        if candidates and tries < 4:
-            g = candidates[tries % len(candidates)]
-            self.tries[key] = tries + 1
-            return Action("grasp", g.x, g.y, g.yaw, g.z, info={"object": obj, "width": g.width})
+        if tries < self.MAX_TRIES:
+            options = self._grasp_options(obj, obstacles, pos[:2], want=tries + 1)
+            if options:
+                g, yaw = options[tries % len(options)]
+                self.tries[key] = tries + 1
+                return Action("grasp", g.x, g.y, yaw, g.z, info={"object": obj, "width": g.width})
         if not allow_push:
             return None
-        return self._push(obj, obstacles, pos[:2])
+        pushes = self.pushes.get(key, 0)
+        self.pushes[key] = pushes + 1
+        return self._push(obj, obstacles, pos[:2], rank=pushes)
 
-    def _push(self, obj: int, obstacles: np.ndarray, center: np.ndarray) -> Action | None:
-        """Push the object out of its neighbours' way, into the emptiest direction."""
+    def _grasp_options(self, obj: int, obstacles: np.ndarray, center: np.ndarray, want: int) -> list:
+        """Up to ``want`` (candidate, wrist yaw) pairs, best first; place-feasible ones first."""
+        gt, robot = self.gt, self.gt.world.robot
+        needs_goal_yaw = gt.is_target(obj) and not gt.done(obj) and not gt.goal_blockers(obj)
+        good, fallback = [], []
+        for g in plan_grasps(gt.points(obj), obstacles, center):
+            for yaw in sorted((g.yaw, g.yaw + math.pi, g.yaw - math.pi), key=lambda y: abs(y - NEUTRAL_YAW)):
+                if not (Panda.wrist_can_turn_to(yaw) and reachable_from_above(robot, g.x, g.y, yaw, g.z)):
+                    continue
+                if not needs_goal_yaw or self._goal_reachable_from(obj, g, yaw):
+                    good.append((g, yaw))
+                    break
+                fallback.append((g, yaw))
+            if len(good) >= want:
+                break
+        return good or fallback[:want]
+
+    def _goal_reachable_from(self, obj: int, g, yaw: float) -> bool:
+        w, goal = self.gt.world, self.gt.episode.goal_poses[obj]
+        order = w.objects[obj].symmetry_order
+        for px, py, gy in place_options(w.planar_pose(obj), (g.x, g.y), yaw, goal.x, goal.y, goal.yaw, order):
+            if reachable_from_above(w.robot, px, py, gy, PLACE_CHECK_Z):
+                return True
+        return False
+
+    def _push(self, obj: int, obstacles: np.ndarray, center: np.ndarray, rank: int = 0) -> Action | None:
+        """Push the object out of its neighbours' way, into the emptiest direction.
+
+        ``rank`` picks the next-best direction when the better ones left the object in place.
+        """
         gt = self.gt
         pts = gt.points(obj)
         ws = gt.world.cfg.workspace.bounds
-        best, best_score = None, math.inf
+        scored = []
         for k in range(16):
             yaw = k * math.pi / 8
             d = np.array([math.cos(yaw), math.sin(yaw)])
@@ -94,24 +155,30 @@ class OracleGrasper(_OraclePart, Grasper):
                 ws[0, 0] + 0.03 < end_center[0] < ws[0, 1] - 0.03 and ws[1, 0] + 0.03 < end_center[1] < ws[1, 1] - 0.03
             ):
                 continue
+            score = 0.0
             if len(obstacles):
-                near_start = np.linalg.norm(obstacles[:, :2] - start, axis=1) < 0.02
-                if near_start.any():
+                if (np.linalg.norm(obstacles[:, :2] - start, axis=1) < 0.02).any():
                     continue
                 moved = pts[:, :2] + (PUSH_LENGTH - 0.025) * d
                 tree_d = np.linalg.norm(obstacles[None, ::7, :2] - moved[::7, None], axis=-1).min(axis=0)
                 score = float((tree_d < 0.02).sum())
-            else:
-                score = 0.0
-            if score < best_score and gt.world.robot.reachable(
-                [start[0], start[1], 0.03], (yaw + math.pi / 2) % math.pi
-            ):
-                best, best_score = Action("push", float(start[0]), float(start[1]), yaw, info={"object": obj}), score
-        return best
+            scored.append((score, k, start, yaw))
+        scored.sort(key=lambda t: (t[0], t[1]))
+        feasible = [
+            (start, yaw) for _, _, start, yaw in scored if push_reachable(gt.world.robot, start[0], start[1], yaw)
+        ]
+        if not feasible:
+            return None
+        start, yaw = feasible[rank % len(feasible)]
+        return Action("push", float(start[0]), float(start[1]), yaw, info={"object": obj})
 
 
 class OraclePlacer(_OraclePart, Placer):
-    """Goal pose when the goal is free, else the nearest free buffer; non-targets to the bin."""
+    """Goal pose when the goal is free, else the nearest free buffer; non-targets to the bin.
+
+    When the wrist cannot turn the object to its goal yaw from the present grasp, it sets the
+    object down a quarter turn round, near its goal, so the next grasp can.
+    """
 
     def plan(self, obs: Observation) -> Action:
         gt = self.gt
@@ -124,55 +191,57 @@ class OraclePlacer(_OraclePart, Placer):
             if action is not None:
                 action.info["to"] = "goal"
                 return action
+            for turn in (math.pi / 2, -math.pi / 2):
+                action = self._buffer_pose(held, turn)
+                if action is not None:
+                    action.info["to"] = "turn"
+                    return action
         buffer = self._buffer_pose(held)
         if buffer is not None:
             return buffer
         return Action("place_in_bin", info={"object": held, "why": "no buffer"})
 
     def _gripper_pose_for(self, body: int, x: float, y: float, yaw: float, symmetric: bool) -> Action | None:
-        """Gripper pose that puts the held object at (x, y, yaw), the wrist's choice of equivalent yaws."""
-        w = self.gt.world
-        obj = w.planar_pose(body)
-        gpos, gyaw = w.robot.grasp_target_pose()
-        c, s = math.cos(-gyaw), math.sin(-gyaw)
-        dx, dy = obj.x - gpos[0], obj.y - gpos[1]
-        rel = np.array([c * dx - s * dy, s * dx + c * dy])
-        dyaw = obj.yaw - gyaw
-        order = w.objects[body].symmetry_order if symmetric else 1
-        # Continuous symmetry (order 0): keep the object's current yaw.
-        options = [yaw + 2 * math.pi * k / order for k in range(order)] if order > 0 else [gyaw + dyaw]
-        cands = []
-        for goal_yaw in options:
-            for turn in (0.0, 2 * math.pi, -2 * math.pi):
-                gy = goal_yaw - dyaw + turn
-                cands.append((abs(gy - gyaw), gy))
-        z = 0.05
-        for _, gy in sorted(cands):
-            if not w.robot.wrist_can_turn_to(gy):
-                continue
-            cy, sy = math.cos(gy), math.sin(gy)
-            px, py = x - (cy * rel[0] - sy * rel[1]), y - (sy * rel[0] + cy * rel[1])
-            if w.robot.reachable([px, py, z], gy):
-                return Action("place", float(px), float(py), float(gy), info={"object": body})
-        return None
+        """Gripper pose that puts the held object at (x, y, yaw), the wrist's choice of equivalent yaws.
 
-    def _buffer_pose(self, body: int) -> Action | None:
+        Options whose open fingers, hand or wrist would touch a neighbour at release come last.
+        """
+        gt, w = self.gt, self.gt.world
+        gpos, gyaw = w.robot.grasp_target_pose()
+        order = w.objects[body].symmetry_order if symmetric else 1
+        others = [gt.points(b) for b in gt.active() if b != body]
+        obstacles = np.concatenate(others) if others else np.zeros((0, 3))
+        # Fingertip height at release: the object is set down 8 mm above the table.
+        tip = gpos[2] - FINGERTIP_BELOW_TARGET - float(gt.points(body)[:, 2].min()) + 0.008
+        reachable = [
+            o
+            for o in place_options(w.planar_pose(body), gpos[:2], gyaw, x, y, yaw, order)
+            if reachable_from_above(w.robot, o[0], o[1], o[2], PLACE_CHECK_Z)
+        ]
+        reachable.sort(key=lambda o: gripper_hits(obstacles, o[:2], o[2], 0.0, 0.0, tip))  # stable
+        if not reachable:
+            return None
+        px, py, gy = reachable[0]
+        return Action("place", float(px), float(py), float(gy), info={"object": body})
+
+    def _buffer_pose(self, body: int, turn: float = 0.0) -> Action | None:
+        """A free spot near the goal that is no unfinished target's goal; the object turned by ``turn``."""
         gt, w = self.gt, self.gt.world
         ep = gt.episode
         occupied = [gt.cells(b, dilate=3) for b in gt.active() if b != body]
         occupied += [ep.goal_cells[t] for t in ep.targets if t != body and not gt.done(t)]
         occupied = np.unique(np.concatenate(occupied)) if occupied else np.zeros(0, dtype=np.int64)
         pts = w.objects[body].collision_points()
-        obj = w.planar_pose(body)
+        yaw = w.planar_pose(body).yaw + turn
         goal = ep.goal_poses[body]
         ws = w.cfg.workspace.bounds
         xs = np.arange(ws[0, 0] + 0.05, ws[0, 1] - 0.05, 0.03)
         ys = np.arange(ws[1, 0] + 0.05, ws[1, 1] - 0.05, 0.03)
         grid = sorted(((x, y) for x in xs for y in ys), key=lambda p: math.hypot(p[0] - goal.x, p[1] - goal.y))
         for x, y in grid:
-            cells = fp.model_cells(pts, x, y, obj.yaw, dilate=2)
-            if fp.overlap(cells, occupied) == 0 and fp.overlap(cells, ep.goal_cells[body]) == 0:
-                action = self._gripper_pose_for(body, x, y, obj.yaw, symmetric=False)
+            cells = fp.model_cells(pts, x, y, yaw, dilate=2)
+            if fp.overlap(cells, occupied) == 0 and (turn or fp.overlap(cells, ep.goal_cells[body]) == 0):
+                action = self._gripper_pose_for(body, x, y, yaw, symmetric=False)
                 if action is not None:
                     action.info["to"] = "buffer"
                     return action
