@@ -18,6 +18,7 @@ SAFE_Z = 0.32  # grasp-target height for moves above the clutter
 PARK = (0.18, 0.0, 0.45)  # out of the camera's view of the workspace
 HELD_GAP = 0.004  # finger gap (m) above which something is between the fingers
 PUSH_LENGTH = 0.10
+RELEASE_LOAD_N = 0.5  # finger contact force above which a released object still hangs on
 CARRY_YAW_STEP = 0.03  # rad of wrist turn per waypoint while carrying (~2.4 rad/s)
 
 
@@ -145,8 +146,21 @@ class Primitives:
         dropped = not self.holding()
         self.robot.open_gripper(steps=30)
         self.grasp_z = None
+        freed = self._lift_free(x, y, yaw, z)
         self.park()
-        return self._result("place", not dropped, "dropped" if dropped else "ok", params, start)
+        reason = "dropped" if dropped else "ok" if freed else "stuck"
+        return self._result("place", not dropped and freed, reason, params, start)
+
+    def _lift_free(self, x: float, y: float, yaw: float, z: float) -> bool:
+        """Lift off the released object; if it comes up with a finger (hooked in a loop or a
+        hollow), set it down again and slide the open fingers a little each way, as a person would."""
+        c, s = math.cos(yaw), math.sin(yaw)
+        for dx, dy in ((0.0, 0.0), (0.012 * c, 0.012 * s), (-0.012 * c, -0.012 * s), (-0.012 * s, 0.012 * c)):
+            self.robot.move_to([x + dx, y + dy, z], yaw, slow=True)
+            self.robot.move_to([x + dx, y + dy, z + 0.04], yaw, slow=True)
+            if self.robot.finger_load() < RELEASE_LOAD_N:
+                return True
+        return False
 
     def place_in_bin(self) -> PrimitiveResult:
         start = self.world.sim_steps

@@ -19,6 +19,9 @@ FINGER_JOINTS = (9, 10)
 GRASP_LINK = 11
 HOME_JOINTS = (0.0, -0.7, 0.0, -2.4, 0.0, 1.7, 0.785)
 FINGER_OPEN = 0.04  # per finger, metres: 8 cm opening
+# Enough to stop a held object drifting (a few N of inertia); 50 N added to a finger blocked on one
+# side pushed it into the hull of a mustard bottle.
+GEAR_MAX_FORCE = 10.0
 FINGERTIP_BELOW_TARGET = 0.011  # fingertips reach this far below the grasp-target link
 NEUTRAL_YAW = math.pi / 2  # closing-axis yaw at the home pose
 # Closing-axis yaws the last joint (+-2.97 rad, 0.79 at home) turns to without wrapping, with a
@@ -32,8 +35,9 @@ class RobotConfig:
     base_position: tuple[float, float, float] = (0.0, 0.0, 0.0)
     finger_force: float = 40.0
     finger_friction: float = 1.5
-    # Bullet multiplies the two bodies' spinning frictions (YCB: 0.001): 10 gives ~1 cm of pad torsion.
-    finger_spinning_friction: float = 10.0
+    # Bullet multiplies the bodies' spinning frictions (YCB: 0.001). 1.0 keeps a tall held object
+    # from pivoting; 10 made fingers stick inside a padlock's hull on release.
+    finger_spinning_friction: float = 1.0
     arm_force: float = 240.0
     step_per_waypoint: int = 3
     waypoint_spacing: float = 0.012  # metres between IK targets on a straight move
@@ -63,12 +67,7 @@ class Panda:
                 lateralFriction=self.cfg.finger_friction,
                 spinningFriction=self.cfg.finger_spinning_friction,
             )
-        # The real Franka hand couples its fingers mechanically; without this gear the two
-        # force-saturated fingers let a held object drift freely along the closing axis.
-        gear = self.p.createConstraint(
-            self.body, FINGER_JOINTS[0], self.body, FINGER_JOINTS[1], self.p.JOINT_GEAR, [1, 0, 0], [0, 0, 0], [0, 0, 0]
-        )
-        self.p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=50)
+        self._gear: int | None = None
         # The yaw offset between hand frame and closing axis, measured once from the fingers.
         self.reset_home()
         self._yaw_offset = 0.0
@@ -198,13 +197,35 @@ class Panda:
             self.p.resetJointState(self.body, j, q, dq)
         return dist < 0.01 and dyaw < 0.05
 
+    def _couple_fingers(self, on: bool) -> None:
+        """The real Franka hand couples its fingers; without it two force-saturated fingers let a
+        held object drift freely along the closing axis. Released on opening, so a finger caught
+        on one side (a padlock's shackle) does not stop the other from letting go."""
+        if on and self._gear is None:
+            j0, j1 = FINGER_JOINTS
+            self._gear = self.p.createConstraint(
+                self.body, j0, self.body, j1, self.p.JOINT_GEAR, [1, 0, 0], [0, 0, 0], [0, 0, 0]
+            )
+            self.p.changeConstraint(self._gear, gearRatio=-1, erp=0.1, maxForce=GEAR_MAX_FORCE)
+        elif not on and self._gear is not None:
+            self.p.removeConstraint(self._gear)
+            self._gear = None
+
+    def finger_load(self) -> float:
+        """Total contact force (N) on the fingers from other bodies: what finger torque sensing reads."""
+        return float(
+            sum(c[9] for c in self.p.getContactPoints(bodyA=self.body) if c[3] in FINGER_JOINTS and c[2] != self.body)
+        )
+
     def open_gripper(self, steps: int = 40) -> None:
+        self._couple_fingers(False)
         self._set_fingers(FINGER_OPEN)
         for _ in range(steps):
             self._step()
 
     def close_gripper(self, steps: int = 60) -> float:
         """Close with the configured force until the fingers stop; returns the finger gap."""
+        self._couple_fingers(True)
         self._set_fingers(0.0)
         last = self.finger_gap()
         for i in range(steps):

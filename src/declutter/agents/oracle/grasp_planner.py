@@ -64,7 +64,9 @@ def plan_grasps(
             u0 = 0.5 * (su.max() + su.min())
             slab_top = float(sz.max())
             tip = max(0.003, slab_top - 0.035, 0.5 * slab_top - 0.004)
-            if gripper_hits(obstacles, center, yaw, u0, v0, tip) or gripper_hits(target, center, yaw, u0, v0, tip):
+            if gripper_hits(obstacles, center, yaw, u0, v0, tip) or gripper_hits(
+                target, center, yaw, u0, v0, tip, math.inf
+            ):
                 continue
             c, s = math.cos(yaw), math.sin(yaw)
             gx, gy = center[0] + u0 * c - v0 * s, center[1] + u0 * s + v0 * c
@@ -74,16 +76,20 @@ def plan_grasps(
     return out
 
 
-def gripper_hits(points: np.ndarray, center, yaw: float, u0: float, v0: float, tip: float) -> bool:
+def gripper_hits(
+    points: np.ndarray, center, yaw: float, u0: float, v0: float, tip: float, finger_outer: float = FINGER_OUTER
+) -> bool:
     """Whether any point lies inside the open fingers, the hand or the wrist of a top-down gripper.
 
     The gripper sits at ``center`` + (u0, v0) in the frame turned by ``yaw``, fingertips at ``tip``.
+    For the grasped object itself ``finger_outer`` is infinite: an object reaching past a finger
+    within its slab encloses it (a padlock's shackle), and the finger stays hooked on release.
     """
     if len(points) == 0:
         return False
     uv = _frame(points[:, :2], np.asarray(center), yaw)
     du, dv, z = np.abs(uv[:, 0] - u0), np.abs(uv[:, 1] - v0), points[:, 2]
-    fingers = (du > FINGER_INNER) & (du < FINGER_OUTER) & (dv < FINGER_CLEAR_DEPTH) & (z > tip + 0.002)
+    fingers = (du > FINGER_INNER) & (du < finger_outer) & (dv < FINGER_CLEAR_DEPTH) & (z > tip + 0.002)
     hand = (du < HAND_HALF_LENGTH) & (dv < HAND_HALF_DEPTH) & (z > tip + HAND_ABOVE_TIPS)
     wrist = (du**2 + dv**2 < WRIST_RADIUS**2) & (z > tip + WRIST_ABOVE_TIPS)
     return bool(fingers.any() or hand.any() or wrist.any())
