@@ -69,6 +69,7 @@ class Primitives:
         self.world = world
         self.robot = world.robot
         self.grasp_z: float | None = None  # grasp-target height above the table when grasped
+        self.bin_drops = 0  # objects put in the bin so far: spreads them over the tray
 
     # ----------------------------------------------------------------- helpers
     def holding(self) -> bool:
@@ -163,18 +164,31 @@ class Primitives:
         return False
 
     def place_in_bin(self) -> PrimitiveResult:
+        """Lower the held object just over the bin wall and let go, one of nine spots in turn.
+
+        Dropped from the safe height, objects bounced out of the 7 cm deep tray.
+        """
         start = self.world.sim_steps
         b = self.world.cfg.bin
         if not self.holding():
             self.grasp_z = None
             self.park()
             return self._result("place_in_bin", False, "not_holding", {}, start)
-        self.robot.move_to([b.center[0], b.center[1], SAFE_Z + 0.04], math.pi / 2)
+        i, j = divmod(self.bin_drops % 9, 3)
+        x = b.center[0] + (i - 1) * b.inner_size[0] / 4
+        y = b.center[1] + (j - 1) * b.inner_size[1] / 4
+        z = min(SAFE_Z, b.wall_height + self.grasp_z + 0.03)
+        yaw = self.robot.yaw_cmd
+        self.robot.move_to([x, y, SAFE_Z], yaw, slow=True, yaw_step=CARRY_YAW_STEP)
+        self.robot.move_to([x, y, z], yaw, slow=True)
         dropped = not self.holding()
         self.robot.open_gripper(steps=40)
         self.grasp_z = None
+        self.bin_drops += 1
+        freed = self._lift_free(x, y, yaw, z)
         self.park()
-        return self._result("place_in_bin", not dropped, "dropped" if dropped else "ok", {}, start)
+        reason = "dropped" if dropped else "ok" if freed else "stuck"
+        return self._result("place_in_bin", not dropped and freed, reason, {"x": x, "y": y}, start)
 
 
 def grasp_height_for_top(top_z: float) -> float:

@@ -21,8 +21,9 @@ from declutter.simulation.robot import Panda, RobotConfig
 
 @dataclass(frozen=True)
 class BinConfig:
-    center: tuple[float, float] = (0.42, 0.43)
-    inner_size: tuple[float, float] = (0.28, 0.22)
+    # Holds the 10 non-targets of a cluttered episode without piling over the walls.
+    center: tuple[float, float] = (0.44, 0.45)
+    inner_size: tuple[float, float] = (0.32, 0.26)
     wall_height: float = 0.07
     wall_thickness: float = 0.01
 
@@ -167,7 +168,7 @@ class World:
         b = self.cfg.bin
         pos, _ = self.pose(body)
         dx, dy = abs(pos[0] - b.center[0]), abs(pos[1] - b.center[1])
-        return dx < b.inner_size[0] / 2 and dy < b.inner_size[1] / 2 and pos[2] < b.wall_height + 0.05
+        return dx < b.inner_size[0] / 2 and dy < b.inner_size[1] / 2 and pos[2] < b.wall_height + 0.15  # a pile may stand taller than the walls
 
     def in_workspace(self, body: int, margin: float = 0.0) -> bool:
         pos, _ = self.pose(body)
