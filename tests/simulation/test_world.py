@@ -48,4 +48,18 @@ def test_one_physical_grasp_and_place(world):
     world.settle()
     assert place.success and not prim.holding()
     after = world.planar_pose(body)
-    assert math.hypot(after.x - (pos[0] + 0.1), after.y - (pos[1] + 0.1)) < 0.02
+    # The coupled fingers hold it rigidly: it lands where the gripper took it, to millimetres.
+    assert math.hypot(after.x - (pos[0] + 0.1), after.y - (pos[1] + 0.1)) < 0.005
+
+
+def test_place_in_bin_lands_in_the_tray(world):
+    model = next(m for m in resolve_objects("test") if m.name == "056_tennis_ball")
+    body = world.add_object(model, 0.45, 0.05, 0.0)
+    world.settle()
+    prim = Primitives(world)
+    pos, _ = world.pose(body)
+    g = plan_grasps(world.surface_points(body), np.zeros((0, 3)), pos[:2])[0]
+    assert prim.grasp(g.x, g.y, g.yaw, g.z).success
+    result = prim.place_in_bin()
+    world.settle()
+    assert result.success and world.in_bin(body) and not prim.holding()

@@ -168,7 +168,9 @@ class World:
         b = self.cfg.bin
         pos, _ = self.pose(body)
         dx, dy = abs(pos[0] - b.center[0]), abs(pos[1] - b.center[1])
-        return dx < b.inner_size[0] / 2 and dy < b.inner_size[1] / 2 and pos[2] < b.wall_height + 0.15  # a pile may stand taller than the walls
+        return (
+            dx < b.inner_size[0] / 2 and dy < b.inner_size[1] / 2 and pos[2] < b.wall_height + 0.15
+        )  # a pile may stand taller than the walls
 
     def in_workspace(self, body: int, margin: float = 0.0) -> bool:
         pos, _ = self.pose(body)

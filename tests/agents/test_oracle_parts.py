@@ -1,0 +1,49 @@
+import math
+
+import pytest
+
+from declutter.agents.oracle.parts import place_options
+from declutter.simulation.primitives import normalize_grasp_yaw
+from declutter.simulation.robot import WRIST_YAW_WINDOW, Panda
+from declutter.simulation.world import PlanarPose
+from declutter.tasks.metrics import yaw_error_deg
+
+
+def _carry(obj: PlanarPose, grip_xy, grip_yaw, new_xy, new_yaw) -> PlanarPose:
+    """Where a rigidly held object ends up when the gripper moves to (new_xy, new_yaw)."""
+    c, s = math.cos(-grip_yaw), math.sin(-grip_yaw)
+    dx, dy = obj.x - grip_xy[0], obj.y - grip_xy[1]
+    u, v = c * dx - s * dy, s * dx + c * dy
+    cn, sn = math.cos(new_yaw), math.sin(new_yaw)
+    return PlanarPose(new_xy[0] + cn * u - sn * v, new_xy[1] + sn * u + cn * v, obj.yaw - grip_yaw + new_yaw)
+
+
+@pytest.mark.parametrize("order", [1, 2, 4])
+def test_place_options_put_the_object_on_its_goal(order):
+    obj = PlanarPose(0.42, -0.08, 2.6)
+    grip, grip_yaw = (0.45, -0.07), 1.1
+    goal = PlanarPose(0.6, 0.12, -2.9)
+    options = place_options(obj, grip, grip_yaw, goal.x, goal.y, goal.yaw, order)
+    assert options, "some equivalent goal yaw must fit the wrist window"
+    for px, py, gy in options:
+        assert Panda.wrist_can_turn_to(gy)
+        landed = _carry(obj, grip, grip_yaw, (px, py), gy)
+        assert math.hypot(landed.x - goal.x, landed.y - goal.y) < 1e-9
+        assert yaw_error_deg(landed.yaw, goal.yaw, order) < 1e-6
+    turns = [abs(gy - grip_yaw) for _, _, gy in options]
+    assert turns == sorted(turns)  # least wrist turn first
+
+
+def test_continuous_symmetry_keeps_the_object_yaw():
+    obj = PlanarPose(0.4, 0.0, 0.7)
+    (px, py, gy), *_ = place_options(obj, (0.41, 0.0), 1.5, 0.55, 0.1, 2.0, 0)
+    assert gy == pytest.approx(1.5)
+    assert _carry(obj, (0.41, 0.0), 1.5, (px, py), gy).x == pytest.approx(0.55)
+
+
+def test_grasp_yaw_kept_inside_the_wrist_window_and_folded_outside():
+    lo, hi = WRIST_YAW_WINDOW
+    assert normalize_grasp_yaw(lo + 0.1) == pytest.approx(lo + 0.1)
+    assert normalize_grasp_yaw(hi - 0.1) == pytest.approx(hi - 0.1)
+    folded = normalize_grasp_yaw(hi + 0.5)
+    assert 0 <= folded < math.pi and math.isclose((hi + 0.5 - folded) % math.pi, 0, abs_tol=1e-9)
