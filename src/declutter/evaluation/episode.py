@@ -12,7 +12,7 @@ from declutter.simulation.camera import CameraImage
 from declutter.simulation.objects import ObjectModel
 from declutter.simulation.primitives import Primitives
 from declutter.simulation.world import PhysicsBlowUp, World
-from declutter.tasks.metrics import episode_metrics, is_complete, planning_step_lower_bound
+from declutter.tasks.metrics import episode_metrics, is_complete, planning_step_lower_bound, unfinished_objects
 from declutter.tasks.scene import Episode, SceneRejected, SceneSampler
 from declutter.tasks.settings import TaskSetting
 
@@ -133,6 +133,7 @@ def run_episode(
         clutter=ep.clutter,
         density=ep.density,
         swaps=len(ep.swap_pairs),
+        unfinished=unfinished_objects(world, ep),
         decision_s=decide_s,
         sim_steps=world.sim_steps - sim0,
         wall_time_s=time.time() - t0,

@@ -25,13 +25,13 @@ SYMMETRY_ORDERS = {"none": 1, "2-fold": 2, "4-fold": 4, "continuous": 0}
 #: Fixed split of the vendored YCB objects. Test objects are never used for training.
 TEST_OBJECTS = (
     "005_tomato_soup_can",
-    "006_mustard_bottle",
     "018_plum",
     "031_spoon",
     "038_padlock",
     "043_phillips_screwdriver",
     "056_tennis_ball",
     "061_foam_brick",
+    "077_rubiks_cube",
 )
 
 #: Objects left out of every task set, with the measured reason: ``python tools/grasp_trial.py``
@@ -46,6 +46,12 @@ EXCLUDED_OBJECTS: dict[str, str] = {
     "026_sponge": _NO_JAW_FIT + " (lies flat, 7.9 x 11.2 cm)",
     "042_adjustable_wrench": "1.5 cm thick: 1/4 grasps held (fingertips cannot get under its edge)",
     "062_dice": "1.7 cm cube: 0/4 grasps held (fingertips cannot reach low enough)",
+    # Measured with the oracle on rot, seed 0 (``declutter eval --setting rot --agent oracle``):
+    "006_mustard_bottle": (
+        "19 cm tall on a 5.8 cm base, the wrist flange tips it over when working beside it, and lying"
+        " down it has no top-down jaw span <= 7.2 cm (0 plans): the unfinished object in 13 of 15"
+        " failed episodes examined"
+    ),
 }
 
 

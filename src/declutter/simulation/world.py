@@ -152,6 +152,12 @@ class World:
         rot = np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
         return PlanarPose(float(pos[0]), float(pos[1]), math.atan2(rot[1, 0], rot[0, 0]))
 
+    def tilt_deg(self, body: int) -> float:
+        """Angle between the object's up axis and the world's: objects start upright (0)."""
+        _, quat = self.pose(body)
+        rot = np.array(self.p.getMatrixFromQuaternion(quat)).reshape(3, 3)
+        return math.degrees(math.acos(float(np.clip(rot[2, 2], -1.0, 1.0))))
+
     def surface_points(self, body: int) -> np.ndarray:
         """World coordinates of the object's collision-surface samples (privileged)."""
         pos, quat = self.pose(body)

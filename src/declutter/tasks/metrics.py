@@ -113,3 +113,25 @@ def episode_metrics(world: World, ep: Episode) -> EpisodeMetrics:
         non_targets=len(ep.non_targets),
         objects_lost=int(sum(world.lost(b) for b in ep.bodies)),
     )
+
+
+def unfinished_objects(world: World, ep: Episode) -> list[dict]:
+    """For failure analysis: each target off its goal and each non-target out of the bin."""
+    out = []
+    for body, model in zip(ep.bodies, ep.models):
+        if body in ep.goal_poses:
+            dist, _ = target_errors(world, ep, body)
+            if dist < COMPLETION_RADIUS:
+                continue
+        elif world.in_bin(body):
+            continue
+        out.append(
+            {
+                "object": model.name,
+                "target": body in ep.goal_poses,
+                "tipped": world.tilt_deg(body) > 45.0,
+                "lost": world.lost(body),
+                "in_workspace": world.in_workspace(body),
+            }
+        )
+    return out

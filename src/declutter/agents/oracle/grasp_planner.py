@@ -51,6 +51,10 @@ def plan_grasps(
     if len(target) == 0:
         return out
     top = float(target[:, 2].max())
+    # Only points the gripper could touch matter: within its reach of any grasp on the target.
+    reach = float(np.linalg.norm(target[:, :2] - center, axis=1).max()) + max(HAND_HALF_LENGTH, WRIST_RADIUS) + 0.03
+    if len(obstacles):
+        obstacles = obstacles[np.linalg.norm(obstacles[:, :2] - center, axis=1) < reach]
     for yaw in np.arange(n_yaws) * math.pi / n_yaws:
         tu = _frame(target[:, :2], center, yaw)
         for v0 in (0.0, -0.012, 0.012, -0.025, 0.025):

@@ -31,41 +31,59 @@ class _OraclePart:
         self.gt = ground_truth
 
 
+TALL = 0.12  # m: objects this tall reach the wrist flange of a gripper working beside them
+WRIST_REACH = 0.15  # m: how far from the grasp axis the flange sweeps
+
+
 class OracleSequencer(_OraclePart, Sequencer):
-    """Free goals first (low objects before tall ones), then blockers of goals, then the other
-    non-targets, then buffer moves."""
+    """Free goals first, low objects before tall ones, except that a goal beside a standing tall
+    object that still has to move waits until it has gone; then blockers of goals, the other
+    non-targets, and last buffer moves for targets that block each other."""
 
     def order(self, obs: Observation) -> list[int]:
         gt = self.gt
         active = gt.active()
         movers = [b for b in active if gt.is_target(b) and not gt.done(b)]
         non_targets = [b for b in active if not gt.is_target(b)]
-        # Targets that sit outside the workspace count as movers too (lost ones are gone).
-        # Low objects first: a tall one set down early stands where the wrist passes later.
-        free = sorted((t for t in movers if not gt.goal_blockers(t)), key=lambda t: float(gt.points(t)[:, 2].max()))
+        height = {b: float(gt.points(b)[:, 2].max()) for b in active}
+        tall_movers = [b for b in movers + non_targets if height[b] > TALL]
+        free = sorted((t for t in movers if not gt.goal_blockers(t)), key=lambda t: height[t])
+        deferred = [t for t in free if self._beside_tall(t, tall_movers)]
+        free = [t for t in free if t not in deferred]
         blocking = {b for t in movers for b in gt.goal_blockers(t)}
         nt_blocking = [b for b in non_targets if b in blocking]
-        nt_rest = [b for b in non_targets if b not in blocking]
+        nt_rest = sorted((b for b in non_targets if b not in blocking), key=lambda b: -height[b])
         # A target whose goal is taken moves (to a buffer) only if it blocks a goal itself;
         # one that blocks nothing waits, so nothing is shuffled from buffer to buffer.
-        cyclic = [t for t in movers if t not in free and t in blocking]
+        cyclic = [t for t in movers if t not in free and t not in deferred and t in blocking]
         # Among targets waiting on each other, move first the one blocking the most goals.
         edges = blocking_edges(gt.world, gt.episode, movers)
         cyclic.sort(key=lambda t: -sum(1 for a, b in edges if b == t))
-        return free + nt_blocking + nt_rest + cyclic
+        return free + nt_blocking + nt_rest + deferred + cyclic
+
+    def _beside_tall(self, target: int, tall_movers: list[int]) -> bool:
+        goal = self.gt.episode.goal_poses[target]
+        for b in tall_movers:
+            pos, _ = self.gt.world.pose(b)
+            if b != target and np.hypot(pos[0] - goal.x, pos[1] - goal.y) < WRIST_REACH:
+                return True
+        return False
 
 
 def place_options(obj_pose, grip_xy, grip_yaw: float, goal_x: float, goal_y: float, goal_yaw: float, order: int):
     """Gripper poses (x, y, yaw) that set an object held at this grip down at the goal pose.
 
-    Every yaw the symmetry allows is tried, in the one turn of the wrist window that fits;
-    continuous symmetry (order 0) keeps the object's yaw. Least wrist turn first.
+    Every yaw the symmetry allows is tried, in the one turn of the wrist window that fits
+    (continuous symmetry: eight turns of the object). Least wrist turn first.
     """
     c, s = math.cos(-grip_yaw), math.sin(-grip_yaw)
     dx, dy = obj_pose.x - grip_xy[0], obj_pose.y - grip_xy[1]
     rel = (c * dx - s * dy, s * dx + c * dy)  # object in the gripper frame
     dyaw = obj_pose.yaw - grip_yaw
-    yaws = [goal_yaw + 2 * math.pi * k / order for k in range(order)] if order > 0 else [obj_pose.yaw]
+    if order > 0:
+        yaws = [goal_yaw + 2 * math.pi * k / order for k in range(order)]
+    else:  # any yaw looks the same: the wrist may turn freely, which helps it clear neighbours
+        yaws = [obj_pose.yaw + k * math.pi / 4 for k in range(-4, 4)]
     out = []
     for object_yaw in yaws:
         for turn in (-2 * math.pi, 0.0, 2 * math.pi, 4 * math.pi, -4 * math.pi):
@@ -82,15 +100,17 @@ class OracleGrasper(_OraclePart, Grasper):
     For a target whose goal is free it prefers a grasp from which the wrist can turn the object
     to its goal yaw. It remembers how often it tried each object where it lies: after a miss it
     tries the next candidate, after four misses it pushes, and a push that left the object where
-    it was is not repeated.
+    it was is not repeated. After six pushes of one object it gives that object up.
     """
 
     MAX_TRIES = 4
+    MAX_PUSHES = 6  # per object: a knocked-over bottle no push makes graspable is given up
 
     def reset(self, ground_truth: GroundTruth | None) -> None:
         super().reset(ground_truth)
         self.tries: dict[tuple, int] = {}
         self.pushes: dict[tuple, int] = {}
+        self.pushes_of: dict[int, int] = {}
 
     def plan(self, obs: Observation, obj: int, allow_push: bool = False) -> Action | None:
         gt = self.gt
@@ -105,10 +125,11 @@ class OracleGrasper(_OraclePart, Grasper):
                 g, yaw = options[tries % len(options)]
                 self.tries[key] = tries + 1
                 return Action("grasp", g.x, g.y, yaw, g.z, info={"object": obj, "width": g.width})
-        if not allow_push:
+        if not allow_push or self.pushes_of.get(obj, 0) >= self.MAX_PUSHES:
             return None
         pushes = self.pushes.get(key, 0)
         self.pushes[key] = pushes + 1
+        self.pushes_of[obj] = self.pushes_of.get(obj, 0) + 1
         return self._push(obj, obstacles, pos[:2], rank=pushes)
 
     def _grasp_options(self, obj: int, obstacles: np.ndarray, center: np.ndarray, want: int) -> list:
