@@ -1,4 +1,4 @@
-"""``declutter`` command line: eval, demo."""
+"""``declutter`` command line: eval, demo, report."""
 
 from __future__ import annotations
 
@@ -72,6 +72,17 @@ def cmd_demo(args) -> None:
         print(f"{name}: {path}")
 
 
+def cmd_report(args) -> None:
+    from declutter.evaluation.report import ReportError, write_report
+
+    try:
+        paths = write_report(Path(args.results))
+    except ReportError as exc:
+        raise CliError(str(exc)) from None
+    for name, path in paths.items():
+        print(f"{name}: {path}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="declutter", description="Selective object rearrangement in clutter.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -92,6 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--objects", default="test")
     demo.add_argument("--out", default="runs/demo")
     demo.set_defaults(fn=cmd_demo)
+    rep = sub.add_parser("report", help="Table 2 markdown and plots from an --all-settings results folder")
+    rep.add_argument("results", help="folder with one <setting>/summary.json + episodes.jsonl per setting")
+    rep.set_defaults(fn=cmd_report)
     return parser
 
 

@@ -1,0 +1,89 @@
+"""``declutter report DIR``: Table 2 and plots regenerated from the JSON an evaluation wrote.
+
+``DIR`` holds one folder per setting, each with ``summary.json`` and ``episodes.jsonl`` (the
+layout ``declutter eval --all-settings`` writes). Nothing is re-run: the figures come from the
+records alone, so anyone can check them against the raw episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from declutter.evaluation.runner import PAPER_TABLE2, atomic_write, read_episodes, table2_markdown
+from declutter.tasks.settings import SETTINGS
+
+
+class ReportError(ValueError):
+    """The folder holds no evaluation results."""
+
+
+def load_results(root: Path) -> list[tuple[dict, list[dict]]]:
+    """(summary, episode records) per setting found under ``root``, in the paper's order."""
+    if not root.is_dir():
+        raise ReportError(f"results folder does not exist: {root}")
+    found = []
+    for name in SETTINGS:
+        summary = root / name / "summary.json"
+        if summary.is_file():
+            found.append((json.loads(summary.read_text()), read_episodes(root / name / "episodes.jsonl")))
+    if not found:
+        raise ReportError(f"no <setting>/summary.json under {root}")
+    return found
+
+
+def _plot_completion(results, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [s["setting"] for s, _ in results]
+    ours = [100 * s["completion_rate"] for s, _ in results]
+    paper = [PAPER_TABLE2.get(n, math.nan) for n in names]
+    x = range(len(names))
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    ax.bar([i - 0.2 for i in x], paper, 0.4, label="Tang & Sukhatme 2022", color="#999999")
+    ax.bar([i + 0.2 for i in x], ours, 0.4, label=f"declutter ({results[0][0]['agent']})", color="#3b6ea8")
+    for i, v in zip(x, ours):
+        ax.text(i + 0.2, v + 1, f"{v:.0f}", ha="center", fontsize=8)
+    ax.set_xticks(list(x), names, rotation=20, fontsize=8)
+    ax.set_ylabel("completion %")
+    ax.set_ylim(0, 110)
+    ax.legend(fontsize=8, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _plot_clutter(results, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for summary, records in results:
+        values = [r["clutter"] for r in records if isinstance(r.get("clutter"), float) and math.isfinite(r["clutter"])]
+        if values:
+            ax.hist(values, bins=30, range=(-1.0, 2.5), histtype="step", linewidth=1.5, label=summary["setting"])
+    ax.axvline(1.0, color="k", linestyle="--", linewidth=1)
+    ax.text(1.02, ax.get_ylim()[1] * 0.9, "clutter threshold 1.0", fontsize=8)
+    ax.set_xlabel("clutter coefficient of the start scene (k = 2, unit 0.25 m)")
+    ax.set_ylabel("episodes")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_report(root: Path) -> dict[str, Path]:
+    results = load_results(root)
+    paths = {"table": root / "table2.md", "completion": root / "completion.png", "clutter": root / "clutter.png"}
+    atomic_write(paths["table"], table2_markdown([s for s, _ in results]))
+    for key, plot in (("completion", _plot_completion), ("clutter", _plot_clutter)):
+        tmp = paths[key].with_name(f".{paths[key].name}.tmp.png")
+        plot(results, tmp)
+        tmp.replace(paths[key])
+    return paths
