@@ -29,7 +29,13 @@ class GroundTruth:
         return target_done(self.world, self.episode, body)
 
     def goal_blockers(self, target: int) -> list[int]:
-        return [b for b in self.active() if b != target and blocks(self.world, self.episode, b, target)]
+        """Objects on ``target``'s goal that will move. A target already done stays where it is,
+        so its slight overlap with a neighbouring goal (goals never overlap) blocks nothing."""
+        return [
+            b
+            for b in self.active()
+            if b != target and not (self.is_target(b) and self.done(b)) and blocks(self.world, self.episode, b, target)
+        ]
 
     def points(self, body: int) -> np.ndarray:
         return self.world.surface_points(body)
