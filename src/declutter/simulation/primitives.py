@@ -164,9 +164,10 @@ class Primitives:
         return False
 
     def place_in_bin(self) -> PrimitiveResult:
-        """Lower the held object just over the bin wall and let go, one of nine spots in turn.
+        """Lower the held object into the tray, 4 cm over its floor, and let go at one of nine
+        spots in turn (the open fingers clear the walls at each).
 
-        Dropped from the safe height, objects bounced out of the 7 cm deep tray.
+        Dropped from the safe height, or even from just over the wall, balls bounced out.
         """
         start = self.world.sim_steps
         b = self.world.cfg.bin
@@ -175,9 +176,9 @@ class Primitives:
             self.park()
             return self._result("place_in_bin", False, "not_holding", {}, start)
         i, j = divmod(self.bin_drops % 9, 3)
-        x = b.center[0] + (i - 1) * b.inner_size[0] / 4
-        y = b.center[1] + (j - 1) * b.inner_size[1] / 4
-        z = min(SAFE_Z, b.wall_height + self.grasp_z + 0.03)
+        x = b.center[0] + (i - 1) * b.inner_size[0] / 5
+        y = b.center[1] + (j - 1) * b.inner_size[1] / 5
+        z = min(SAFE_Z, b.wall_thickness + 0.04 + self.grasp_z)
         yaw = self.robot.yaw_cmd
         self.robot.move_to([x, y, SAFE_Z], yaw, slow=True, yaw_step=CARRY_YAW_STEP)
         self.robot.move_to([x, y, z], yaw, slow=True)

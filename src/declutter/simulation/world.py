@@ -100,6 +100,8 @@ class World:
             baseOrientation=self.p.getQuaternionFromEuler([0, 0, yaw]),
             flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
         )
+        # Resting objects may sleep (woken by any contact): halves a step in a 20-object pile.
+        self.p.changeDynamics(body, -1, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING)
         self.objects[body] = model
         return body
 
