@@ -7,6 +7,9 @@ are plain dataclasses and results plain dicts.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import threading
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterable, Iterator
 
@@ -27,11 +30,25 @@ class InlineExecutor(Executor):
             yield fn(job)
 
 
+def _exit_with_parent(parent: int) -> None:
+    """Worker initializer: a worker whose parent died (killed, not interrupted) exits too,
+    instead of running on and holding a CPU."""
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(1.0)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
 class ProcessExecutor(Executor):
     """A pool of spawned worker processes; each keeps its own simulator between jobs."""
 
     def __init__(self, workers: int):
-        self.pool = mp.get_context("spawn").Pool(workers, maxtasksperchild=None)
+        self.pool = mp.get_context("spawn").Pool(
+            workers, initializer=_exit_with_parent, initargs=(os.getpid(),), maxtasksperchild=None
+        )
 
     def imap_unordered(self, fn, jobs):
         yield from self.pool.imap_unordered(fn, list(jobs), chunksize=1)
