@@ -16,6 +16,8 @@ from declutter.tasks.metrics import episode_metrics, is_complete, planning_step_
 from declutter.tasks.scene import Episode, SceneRejected, SceneSampler
 from declutter.tasks.settings import TaskSetting
 
+ACTIONS_PER_STEP = 4  # an episode may take at most this many primitives per planning step of budget
+
 
 @dataclass
 class EpisodeRecorder:
@@ -97,6 +99,9 @@ def run_episode(
                 break
             if steps >= setting.max_steps:
                 failure = "step_budget"
+                break
+            if sum(counts.values()) >= ACTIONS_PER_STEP * setting.max_steps:
+                failure = "action_budget"  # places and bin drops are not planning steps; bound them too
                 break
             obs, image = observe(world, ep, prim, steps, render)
             if recorder is not None and image is not None:

@@ -201,13 +201,21 @@ class OraclePlacer(_OraclePart, Placer):
     object down a quarter turn round, near its goal, so the next grasp can.
     """
 
+    def reset(self, ground_truth: GroundTruth | None) -> None:
+        super().reset(ground_truth)
+        self.repeats: dict[tuple, int] = {}
+
     def plan(self, obs: Observation) -> Action:
         gt = self.gt
         held = gt.held_body()
-        if held is None or not gt.is_target(held):
+        # A place that could not be executed leaves the hand where it was: then try elsewhere.
+        gpos, _ = gt.world.robot.grasp_target_pose()
+        key = (held, *np.round(gpos, 2))
+        repeats = self.repeats[key] = self.repeats.get(key, 0) + 1
+        if held is None or not gt.is_target(held) or repeats > 2:
             return Action("place_in_bin", info={"object": held})
         goal = gt.episode.goal_poses[held]
-        if not gt.goal_blockers(held):
+        if not gt.goal_blockers(held) and repeats == 1:
             action = self._gripper_pose_for(held, goal.x, goal.y, goal.yaw, symmetric=True)
             if action is not None:
                 action.info["to"] = "goal"
