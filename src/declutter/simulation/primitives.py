@@ -101,11 +101,17 @@ class Primitives:
         self.robot.open_gripper(steps=10)
         self.robot.move_to([x, y, SAFE_Z], yaw)
         self.robot.move_to([x, y, z], yaw, slow=True)
-        gap = self.robot.close_gripper()
+        self.robot.close_gripper()
+        # Check low, 3 cm up: a miss opened high up dropped (or carried off) what it squeezed out.
+        self.robot.move_to([x, y, z + 0.03], yaw, slow=True)
+        if self.robot.finger_gap() <= HELD_GAP:
+            self.robot.open_gripper(steps=10)
+            self._lift_free(x, y, yaw, z + 0.01)
+            self.park()
+            return self._result("grasp", False, "nothing_grasped", params, start)
         self.grasp_z = z
         self.robot.move_to([x, y, SAFE_Z], yaw, slow=True)
-        gap = self.robot.finger_gap()
-        if gap <= HELD_GAP:
+        if self.robot.finger_gap() <= HELD_GAP:
             self.grasp_z = None
             self.robot.open_gripper(steps=10)
             self.park()
