@@ -19,6 +19,8 @@ from declutter.tasks import footprint as fp
 from declutter.tasks.metrics import blocking_edges
 
 PLACE_CHECK_Z = 0.05  # grasp-target height at which planners check that a place is reachable
+TALL = 0.12  # m: objects this tall reach the wrist flange of a gripper working beside them
+WRIST_REACH = 0.15  # m: how far from the grasp axis the flange sweeps
 
 
 class _OraclePart:
@@ -29,10 +31,6 @@ class _OraclePart:
         if ground_truth is None:
             raise ValueError(f"{type(self).__name__} is an oracle part and needs ground truth")
         self.gt = ground_truth
-
-
-TALL = 0.12  # m: objects this tall reach the wrist flange of a gripper working beside them
-WRIST_REACH = 0.15  # m: how far from the grasp axis the flange sweeps
 
 
 class OracleSequencer(_OraclePart, Sequencer):
