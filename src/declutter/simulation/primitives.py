@@ -147,16 +147,20 @@ class Primitives:
         z = self.grasp_z + 0.008
         if not reachable_from_above(self.robot, x, y, yaw, z):
             return self._result("place", False, "ik_failed", params, start)
+        ok, reason = self._set_down(x, y, yaw, z, open_steps=30)
+        return self._result("place", ok, reason, params, start)
+
+    def _set_down(self, x: float, y: float, yaw: float, z: float, open_steps: int) -> tuple[bool, str]:
+        """Carry the held object over (x, y), lower it to ``z``, let go, lift free and park."""
         # Carry gently: a tall object held near its top swings out under fast wrist turns.
         self.robot.move_to([x, y, SAFE_Z], yaw, slow=True, yaw_step=CARRY_YAW_STEP)
         self.robot.move_to([x, y, z], yaw, slow=True)
         dropped = not self.holding()
-        self.robot.open_gripper(steps=30)
+        self.robot.open_gripper(steps=open_steps)
         self.grasp_z = None
         freed = self._lift_free(x, y, yaw, z)
         self.park()
-        reason = "dropped" if dropped else "ok" if freed else "stuck"
-        return self._result("place", not dropped and freed, reason, params, start)
+        return not dropped and freed, "dropped" if dropped else "ok" if freed else "stuck"
 
     def _lift_free(self, x: float, y: float, yaw: float, z: float) -> bool:
         """Lift off the released object; if it comes up with a finger (hooked in a loop or a
@@ -185,17 +189,9 @@ class Primitives:
         x = b.center[0] + (i - 1) * b.inner_size[0] / 5
         y = b.center[1] + (j - 1) * b.inner_size[1] / 5
         z = min(SAFE_Z, b.wall_thickness + 0.04 + self.grasp_z)
-        yaw = self.robot.yaw_cmd
-        self.robot.move_to([x, y, SAFE_Z], yaw, slow=True, yaw_step=CARRY_YAW_STEP)
-        self.robot.move_to([x, y, z], yaw, slow=True)
-        dropped = not self.holding()
-        self.robot.open_gripper(steps=40)
-        self.grasp_z = None
         self.bin_drops += 1
-        freed = self._lift_free(x, y, yaw, z)
-        self.park()
-        reason = "dropped" if dropped else "ok" if freed else "stuck"
-        return self._result("place_in_bin", not dropped and freed, reason, {"x": x, "y": y}, start)
+        ok, reason = self._set_down(x, y, self.robot.yaw_cmd, z, open_steps=40)
+        return self._result("place_in_bin", ok, reason, {"x": x, "y": y}, start)
 
 
 def grasp_height_for_top(top_z: float) -> float:

@@ -45,10 +45,11 @@ class OracleSequencer(_OraclePart, Sequencer):
         non_targets = [b for b in active if not gt.is_target(b)]
         height = {b: float(gt.points(b)[:, 2].max()) for b in active}
         tall_movers = [b for b in movers + non_targets if height[b] > TALL]
-        free = sorted((t for t in movers if not gt.goal_blockers(t)), key=lambda t: height[t])
+        blockers = {t: gt.goal_blockers(t) for t in movers}
+        free = sorted((t for t in movers if not blockers[t]), key=lambda t: height[t])
         deferred = [t for t in free if self._beside_tall(t, tall_movers)]
         free = [t for t in free if t not in deferred]
-        blocking = {b for t in movers for b in gt.goal_blockers(t)}
+        blocking = {b for t in movers for b in blockers[t]}
         nt_blocking = [b for b in non_targets if b in blocking]
         nt_rest = sorted((b for b in non_targets if b not in blocking), key=lambda b: -height[b])
         # A target whose goal is taken moves (to a buffer) only if it blocks a goal itself;
