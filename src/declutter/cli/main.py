@@ -1,4 +1,4 @@
-"""``declutter`` command line: eval, demo, report."""
+"""``declutter`` command line: eval, demo, report, graph, train, eval-sequencing, bench-ged."""
 
 from __future__ import annotations
 
@@ -38,6 +38,13 @@ def _check_common(args) -> None:
         raise CliError(str(exc)) from None
 
 
+def _check_sequencer(name: str | None) -> None:
+    from declutter.agents.sequencers.registry import SEQUENCERS
+
+    if name is not None and name not in SEQUENCERS:
+        raise CliError(f"unknown sequencer {name!r}; choose from {', '.join(SEQUENCERS)}")
+
+
 def cmd_eval(args) -> None:
     from declutter.evaluation.runner import dumps, evaluate, table2_markdown
 
@@ -51,11 +58,16 @@ def cmd_eval(args) -> None:
     except ValueError as exc:
         raise CliError(str(exc)) from None
     _check_common(args)
+    _check_sequencer(args.sequencer)
     out = _writable_dir(args.out)
     summaries = []
     for s in settings:
         target = out / s.name if args.all_settings else out
-        summaries.append(evaluate(s, args.agent, args.episodes, args.seed, args.workers, target, args.objects))
+        summaries.append(
+            evaluate(
+                s, args.agent, args.episodes, args.seed, args.workers, target, args.objects, sequencer=args.sequencer
+            )
+        )
         print(dumps(summaries[-1], indent=2))
     if args.all_settings:
         from declutter.evaluation.runner import atomic_write
@@ -85,6 +97,98 @@ def cmd_report(args) -> None:
         print(f"{name}: {path}")
 
 
+def cmd_graph(args) -> None:
+    from declutter.graphs.draw import draw_graphs
+    from declutter.graphs.scene_sample import sample_graph_scene
+
+    try:
+        get_setting(args.setting)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    _check_objects(args.objects)
+    out = _writable_dir(args.out)
+    scene = sample_graph_scene(args.setting, args.seed, args.episode, args.objects)
+    o = scene.obs
+    path = out / f"graph_{args.setting}_seed{args.seed}_ep{args.episode}.png"
+    draw_graphs(path, o.rgb, o.goal_rgb, scene.current, scene.goal, o.intrinsics, o.extrinsics)
+    for kind in scene.current:
+        print(
+            f"{kind}: current {len(scene.current[kind])} vertices / {len(scene.current[kind].edges)} edges, "
+            f"goal {len(scene.goal[kind])} vertices / {len(scene.goal[kind].edges)} edges"
+        )
+    print(f"picture: {path}")
+
+
+def cmd_train(args) -> None:
+    if args.part != "sequencer":
+        raise CliError(f"unknown part {args.part!r}; trainable here: sequencer")
+    from declutter.training.graph_pairs import generate
+    from declutter.training.sequencer import SequencerTrainConfig, train_sequencer
+
+    if args.scenes < 1 or args.epochs < 1:
+        raise CliError("--scenes and --epochs must be >= 1")
+    out = _writable_dir(args.out)
+    data = generate(out / "data", args.scenes, seed=args.seed)
+    cfg = SequencerTrainConfig(epochs=args.epochs, seed=args.seed)
+    result = train_sequencer(data, out, cfg, resume=not args.restart)
+    print(f"model: {out / 'model'}  test: {result}")
+
+
+def cmd_eval_sequencing(args) -> None:
+    from declutter.evaluation.sequencing import SEQUENCER_ORDER, eval_sequencing
+
+    if args.episodes < 1 or args.workers < 1:
+        raise CliError("--episodes and --workers must be >= 1")
+    seqs = args.sequencers.split(",") if args.sequencers else list(SEQUENCER_ORDER)
+    for s in seqs:
+        _check_sequencer(s)
+    _check_objects(args.objects)
+    out = _writable_dir(args.out)
+    eval_sequencing(out, args.episodes, args.seed, args.workers, args.objects, seqs)
+    print((out / "table3.md").read_text())
+    print(f"wrote {out / 'table3.json'} and {out / 'table3.md'}")
+
+
+def cmd_bench_ged(args) -> None:
+    from declutter.evaluation.ged_benchmark import run_ged_benchmark
+    from declutter.evaluation.runner import atomic_write, dumps
+
+    pairs = Path(args.pairs) if args.pairs else None
+    if pairs is not None and not pairs.is_file():
+        raise CliError(f"no pairs file at {pairs} (make one with `declutter train sequencer`)")
+    out = _writable_dir(args.out)
+    result = run_ged_benchmark(pairs, args.random_pairs, args.scene_pairs, args.nx_timeout, args.seed)
+    atomic_write(out / "ged_benchmark.json", dumps(result, indent=2) + "\n")
+    print(dumps(result, indent=2))
+
+
+def cmd_bench_sequencer(args) -> None:
+    from declutter.evaluation.runner import atomic_write, dumps
+    from declutter.evaluation.sequencing import time_decisions
+
+    seqs = args.sequencers.split(",")
+    for s in seqs:
+        _check_sequencer(s)
+        if s == "oracle":
+            raise CliError("the oracle sequencer reads poses, not masks: nothing to time here")
+    try:
+        get_setting(args.setting)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+    _check_objects(args.objects)
+    out = _writable_dir(args.out)
+    result = time_decisions(args.setting, args.scenes, args.seed, args.objects, seqs)
+    atomic_write(out / "sequencer_timing.json", dumps(result, indent=2) + "\n")
+    print(dumps(result, indent=2))
+
+
+def _check_objects(spec: str) -> None:
+    try:
+        resolve_objects(spec)
+    except ObjectSetError as exc:
+        raise CliError(str(exc)) from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="declutter", description="Selective object rearrangement in clutter.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -97,6 +201,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--workers", type=int, default=2)
     ev.add_argument("--objects", default="test", help="train, test, all, or a folder of objects")
     ev.add_argument("--out", default="runs/eval")
+    ev.add_argument(
+        "--sequencer", default=None, help="swap the sequencing part: oracle, simgnn, exact-ged, position-graph, none"
+    )
     ev.set_defaults(fn=cmd_eval)
     demo = sub.add_parser("demo", help="one episode with an animation, goal and final images")
     demo.add_argument("--setting", default="rot-sel", choices=list(SETTINGS))
@@ -108,6 +215,45 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="Table 2 markdown and plots from an --all-settings results folder")
     rep.add_argument("results", help="folder with one <setting>/summary.json + episodes.jsonl per setting")
     rep.set_defaults(fn=cmd_report)
+    gr = sub.add_parser("graph", help="draw the accessibility and position graphs of one scene (PNG)")
+    gr.add_argument("--setting", default="rot-clutter-sel")
+    gr.add_argument("--seed", type=int, default=0)
+    gr.add_argument("--episode", type=int, default=0)
+    gr.add_argument("--objects", default="test")
+    gr.add_argument("--out", default="runs/graphs")
+    gr.set_defaults(fn=cmd_graph)
+    tr = sub.add_parser("train", help="train a learned part (resumable)")
+    tr.add_argument("part", help="sequencer")
+    tr.add_argument("--scenes", type=int, default=260, help="simulated scenes of graph pairs (train objects)")
+    tr.add_argument("--epochs", type=int, default=40)
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--out", default="runs/sequencer")
+    tr.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
+    tr.set_defaults(fn=cmd_train)
+    es = sub.add_parser("eval-sequencing", help="paper Table 3: planning steps per sequencer")
+    es.add_argument("--episodes", type=int, default=20)
+    es.add_argument("--seed", type=int, default=0)
+    es.add_argument("--workers", type=int, default=2)
+    es.add_argument("--objects", default="test")
+    es.add_argument("--sequencers", default=None, help="comma-separated subset of none,position-graph,exact-ged,simgnn")
+    es.add_argument("--out", default="runs/sequencing")
+    es.set_defaults(fn=cmd_eval_sequencing)
+    bg = sub.add_parser("bench-ged", help="exact GED against networkx: values and speed (JSON)")
+    bg.add_argument("--pairs", default=None, help="pairs.jsonl from `declutter train sequencer`")
+    bg.add_argument("--random-pairs", type=int, default=40)
+    bg.add_argument("--scene-pairs", type=int, default=300)
+    bg.add_argument("--nx-timeout", type=float, default=20.0)
+    bg.add_argument("--seed", type=int, default=0)
+    bg.add_argument("--out", default="runs/ged")
+    bg.set_defaults(fn=cmd_bench_ged)
+    bs = sub.add_parser("bench-sequencer", help="milliseconds per sequencing decision (JSON)")
+    bs.add_argument("--setting", default="seq-20")
+    bs.add_argument("--scenes", type=int, default=20)
+    bs.add_argument("--seed", type=int, default=0)
+    bs.add_argument("--objects", default="test")
+    bs.add_argument("--sequencers", default="simgnn,exact-ged")
+    bs.add_argument("--out", default="runs/sequencing")
+    bs.set_defaults(fn=cmd_bench_sequencer)
     return parser
 
 

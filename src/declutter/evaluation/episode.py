@@ -34,6 +34,7 @@ class EpisodeJob:
     index: int
     agent: str
     objects: str
+    sequencer: str | None = None  # a sequencing part to swap into the agent
 
 
 def observe(
@@ -88,7 +89,8 @@ def run_episode(
     prim = Primitives(world)
     if recorder is not None:
         recorder.goal = ep.goal_image.rgb
-    agent.reset(GroundTruth(world, ep) if agent.uses_ground_truth else None)
+    ground_truth = GroundTruth(world, ep) if agent.uses_ground_truth else None
+    agent.reset(ground_truth)
     lower_bound = planning_step_lower_bound(world, ep)
     counts = {"grasp": 0, "push": 0, "place": 0, "place_in_bin": 0}
     grasp_ok, steps, failure, decide_s = 0, 0, None, 0.0
@@ -104,6 +106,8 @@ def run_episode(
                 failure = "action_budget"  # places and bin drops are not planning steps; bound them too
                 break
             obs, image = observe(world, ep, prim, steps, render)
+            if ground_truth is not None:
+                ground_truth.image = image  # oracle perception reads this frame's mask
             if recorder is not None and image is not None:
                 recorder.frames.append(image.rgb)
             t = time.time()

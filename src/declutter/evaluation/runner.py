@@ -11,7 +11,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from declutter.agents.registry import make_agent
+from declutter.agents.registry import describe_parts, make_agent
 from declutter.evaluation.episode import EpisodeJob, run_episode
 from declutter.evaluation.executor import make_executor
 from declutter.simulation.objects import resolve_objects
@@ -23,9 +23,9 @@ _WORKER: dict = {}  # per-process simulator cache of a worker (never shared acro
 def _run_job(job: EpisodeJob) -> dict:
     if "world" not in _WORKER:
         _WORKER["world"] = World()
-    key = (job.agent, job.objects)
+    key = (job.agent, job.sequencer, job.objects)
     if _WORKER.get("key") != key:
-        _WORKER.update(key=key, agent=make_agent(job.agent), pool=resolve_objects(job.objects))
+        _WORKER.update(key=key, agent=make_agent(job.agent, job.sequencer), pool=resolve_objects(job.objects))
     try:
         return run_episode(_WORKER["world"], _WORKER["agent"], job.setting, _WORKER["pool"], job.seed, job.index)
     except Exception as exc:  # a broken episode is recorded; the run goes on
@@ -100,7 +100,15 @@ def summarize(records: list[dict], setting: str, agent: str, parts: dict) -> dic
 
 
 def evaluate(
-    setting, agent: str, episodes: int, seed: int, workers: int, out: Path, objects: str, progress=True
+    setting,
+    agent: str,
+    episodes: int,
+    seed: int,
+    workers: int,
+    out: Path,
+    objects: str,
+    progress=True,
+    sequencer: str | None = None,
 ) -> dict:
     """Run (or finish) ``episodes`` episodes of one setting into ``out``; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
@@ -109,7 +117,7 @@ def evaluate(
     done = {r["episode"] for r in existing}
     # Rewrite the file without any torn last line before appending.
     atomic_write(path, "".join(dumps(r) + "\n" for r in read_episodes(path)))
-    jobs = [EpisodeJob(setting, seed, i, agent, objects) for i in range(episodes) if i not in done]
+    jobs = [EpisodeJob(setting, seed, i, agent, objects, sequencer) for i in range(episodes) if i not in done]
     executor = make_executor(min(workers, max(1, len(jobs))))
     records = existing[:]
     try:
@@ -127,8 +135,8 @@ def evaluate(
     finally:
         executor.close()
     records = sorted((r for r in records if r["episode"] < episodes), key=lambda r: r["episode"])
-    parts = {"agent": agent, "objects": objects, "ground_truth": "everything" if agent == "oracle" else "none"}
-    summary = summarize(records, setting.name, agent, parts)
+    parts = {"agent": agent, "objects": objects, **describe_parts(agent, sequencer)}
+    summary = summarize(records, setting.name, agent if sequencer is None else f"{agent}+{sequencer}", parts)
     summary.update(seed=seed, objects=objects, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
     atomic_write(out / "summary.json", dumps(summary, indent=2) + "\n")
     return summary

@@ -42,6 +42,34 @@ class WorkspaceConfig:
         return b[0, 0] + (row + 0.5) * self.pixel_size, b[1, 0] + (col + 0.5) * self.pixel_size
 
 
+def _project(depth, intrinsics, extrinsics, workspace: WorkspaceConfig):
+    """Cells (rows, cols), heights and source-pixel indices of the visible points, lowest first."""
+    points = depth_to_points(depth, intrinsics, extrinsics).reshape(-1, 3)
+    valid = np.isfinite(points).all(axis=1) & (depth.reshape(-1) > 0)
+    b = workspace.bounds
+    rows = np.floor((points[:, 0] - b[0, 0]) / workspace.pixel_size).astype(np.int64)
+    cols = np.floor((points[:, 1] - b[1, 0]) / workspace.pixel_size).astype(np.int64)
+    n_rows, n_cols = workspace.shape
+    valid &= (rows >= 0) & (rows < n_rows) & (cols >= 0) & (cols < n_cols)
+    index = np.nonzero(valid)[0]
+    order = np.argsort(points[index, 2], kind="stable")  # later (higher) points overwrite lower ones
+    index = index[order]
+    return rows[index], cols[index], points[index, 2], index
+
+
+def project_label_map(
+    labels: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray, workspace: WorkspaceConfig
+) -> np.ndarray:
+    """Per-pixel instance labels (H, W) int32 moved onto the heightmap grid, the highest point of
+    each cell winning as in :func:`project_heightmap`; -1 where nothing was seen."""
+    if labels.shape != depth.shape:
+        raise ValueError(f"labels {labels.shape} and depth {depth.shape} differ in shape")
+    rows, cols, _, index = _project(depth, intrinsics, extrinsics, workspace)
+    out = np.full(workspace.shape, -1, dtype=np.int32)
+    out[rows, cols] = labels.reshape(-1)[index]
+    return out
+
+
 def project_heightmap(
     rgb: np.ndarray,
     depth: np.ndarray,
@@ -53,17 +81,9 @@ def project_heightmap(
     """Colour (H, W, 3) uint8 and height above the table (H, W) float32 maps."""
     if depth.ndim != 2 or rgb.shape[:2] != depth.shape:
         raise ValueError(f"rgb {rgb.shape} and depth {depth.shape} do not form one RGB-D image")
-    points = depth_to_points(depth, intrinsics, extrinsics).reshape(-1, 3)
-    colors = rgb.reshape(-1, 3)
-    valid = np.isfinite(points).all(axis=1) & (depth.reshape(-1) > 0)
-    b = workspace.bounds
-    rows = np.floor((points[:, 0] - b[0, 0]) / workspace.pixel_size).astype(np.int64)
-    cols = np.floor((points[:, 1] - b[1, 0]) / workspace.pixel_size).astype(np.int64)
+    rows, cols, z, index = _project(depth, intrinsics, extrinsics, workspace)
+    colors = rgb.reshape(-1, 3)[index]
     n_rows, n_cols = workspace.shape
-    valid &= (rows >= 0) & (rows < n_rows) & (cols >= 0) & (cols < n_cols)
-    rows, cols, z, colors = rows[valid], cols[valid], points[valid, 2], colors[valid]
-    order = np.argsort(z)  # later (higher) points overwrite lower ones in the same cell
-    rows, cols, z, colors = rows[order], cols[order], z[order], colors[order]
     height = np.full((n_rows, n_cols), np.nan, dtype=np.float32)
     color = np.zeros((n_rows, n_cols, 3), dtype=np.uint8)
     height[rows, cols] = z

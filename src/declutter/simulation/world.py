@@ -123,7 +123,10 @@ class World:
             self.check_blow_up()
 
     def check_blow_up(self) -> None:
+        """An object moving impossibly fast; one that fell off the table is in free fall, not that."""
         for body in self.objects:
+            if self.lost(body):
+                continue
             v, _ = self.p.getBaseVelocity(body)
             if not all(math.isfinite(c) for c in v) or np.linalg.norm(v) > self.cfg.max_speed:
                 raise PhysicsBlowUp(f"body {body} moved at {np.linalg.norm(v):.1f} m/s")

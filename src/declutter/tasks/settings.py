@@ -33,7 +33,18 @@ SETTINGS: dict[str, TaskSetting] = {
 }
 
 
+# The sequencing benchmark (paper Table 3): 10 targets among 10 or 20 objects.
+SEQUENCING_SETTINGS: dict[str, TaskSetting] = {
+    s.name: s
+    for s in (
+        TaskSetting("seq-10", (10, 10), None, max_steps=60),
+        TaskSetting("seq-20", (20, 20), (10, 10), clutter=True, min_clutter=0.0, max_steps=90),
+    )
+}
+
+
 def get_setting(name: str) -> TaskSetting:
-    if name not in SETTINGS:
-        raise ValueError(f"unknown setting {name!r}; choose from {', '.join(SETTINGS)}")
-    return SETTINGS[name]
+    known = {**SETTINGS, **SEQUENCING_SETTINGS}
+    if name not in known:
+        raise ValueError(f"unknown setting {name!r}; choose from {', '.join(known)}")
+    return known[name]

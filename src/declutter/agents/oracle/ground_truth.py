@@ -14,6 +14,13 @@ from declutter.tasks.scene import Episode, blocks
 class GroundTruth:
     def __init__(self, world: World, episode: Episode):
         self.world, self.episode = world, episode
+        self.image = None  # the frame the current observation was rendered from, set by the runner
+
+    def segmentation(self, obs=None) -> np.ndarray:
+        """The simulator's body-id mask of the current frame (rendered afresh if none was kept)."""
+        if self.image is None:
+            self.image = self.world.render()
+        return self.image.segmentation
 
     def active(self) -> list[int]:
         """Objects that may still need a move: not fallen off the table, and not a non-target

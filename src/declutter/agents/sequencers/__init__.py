@@ -1,0 +1,1 @@
+"""Sequencers that rank objects from segmentation masks and scene graphs (paper Alg. 2)."""

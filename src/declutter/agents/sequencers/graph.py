@@ -1,0 +1,93 @@
+"""Graph sequencers (Alg. 2): take each object out, score the rest against the goal graph.
+
+The scene with object ``k`` removed is rebuilt from the pixels (corridors that only ``k``
+blocked open up), scored against the goal scene's graph, and the objects are ranked by that
+similarity, best first. Scorers: exact GED, a learned SimGNN, and, as the paper's ablations,
+exact GED on position graphs and no graph at all (a random accessible order).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from declutter.agents.base import Observation, Sequencer
+from declutter.graphs.ged import graph_edit_distance
+from declutter.graphs.perceived import PerceivedScene, perceive
+from declutter.graphs.scene_graph import GraphConfig, SceneGraph
+from declutter.perception.base import Matcher, Segmenter
+from declutter.simulation.heightmap import WorkspaceConfig
+
+
+def ged_similarity(ged: float, n1: int, n2: int) -> float:
+    """SimGNN's normalised similarity exp(-GED / ((|G1| + |G2|) / 2))."""
+    return float(np.exp(-ged / ((n1 + n2) / 2.0)))
+
+
+class GraphScorer(ABC):
+    name = "scorer"
+
+    @abstractmethod
+    def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray: ...
+
+
+class ExactGEDScorer(GraphScorer):
+    name = "exact-ged"
+
+    def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
+        out = []
+        for g in graphs:
+            d = graph_edit_distance(g.labels, g.adjacency, goal.labels, goal.adjacency).distance
+            out.append(ged_similarity(d, len(g), len(goal)))
+        return np.array(out)
+
+
+@dataclass
+class GraphSequencerConfig:
+    graph: GraphConfig = field(default_factory=GraphConfig)
+    workspace: WorkspaceConfig = field(default_factory=WorkspaceConfig)
+    seed: int = 0  # for the random order of the no-graph baseline and for ties
+
+
+class GraphSequencer(Sequencer):
+    """Ranks the objects not yet at their goal; ``scorer=None`` is the no-graph baseline."""
+
+    def __init__(
+        self,
+        segmenter: Segmenter,
+        matcher: Matcher,
+        scorer: GraphScorer | None,
+        config: GraphSequencerConfig | None = None,
+        name: str = "graph",
+    ):
+        self.segmenter, self.matcher, self.scorer = segmenter, matcher, scorer
+        self.cfg = config or GraphSequencerConfig()
+        self.name = name
+        self.uses_ground_truth = segmenter.uses_ground_truth or matcher.uses_ground_truth
+        self.last: dict = {}
+
+    def reset(self, ground_truth=None) -> None:
+        self.segmenter.reset(ground_truth)
+        self.matcher.reset(ground_truth)
+        self.rng = np.random.default_rng(self.cfg.seed)  # every episode draws the same stream
+
+    def order(self, obs: Observation) -> list[int]:
+        scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace)
+        return self.rank(scene)
+
+    def rank(self, scene: PerceivedScene) -> list[int]:
+        builder = scene.current_builder(self.cfg.workspace, self.cfg.graph)
+        candidates = [i for i in builder.inst.ids if i not in scene.done]
+        if not candidates:
+            return []
+        accessible = builder.graph().accessible()
+        if self.scorer is None:
+            score = self.rng.random(len(candidates))
+        else:
+            goal = scene.goal_graph(self.cfg.workspace, self.cfg.graph)
+            score = self.scorer.similarity([builder.graph(removed=i) for i in candidates], goal)
+        self.last = {"candidates": candidates, "score": np.asarray(score).tolist()}
+        ranked = sorted(range(len(candidates)), key=lambda k: (-score[k], candidates[k] not in accessible, k))
+        return [candidates[k] for k in ranked]

@@ -1,0 +1,35 @@
+"""Sequencers by name, as ``declutter eval --sequencer`` chooses them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from declutter.agents.base import Sequencer
+
+SEQUENCERS = ("oracle", "simgnn", "exact-ged", "position-graph", "none")
+SIMGNN_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "simgnn"
+
+
+def make_sequencer(name: str, weights: str | Path | None = None) -> Sequencer:
+    """``oracle``: ground-truth ordering; the rest rank from (oracle, for now) segmentation masks."""
+    from declutter.agents.sequencers.graph import ExactGEDScorer, GraphSequencer, GraphSequencerConfig
+    from declutter.graphs.scene_graph import GraphConfig
+    from declutter.perception.oracle import OracleMatcher, OracleSegmenter
+
+    if name == "oracle":
+        from declutter.agents.oracle.parts import OracleSequencer
+
+        return OracleSequencer()
+    seg, match = OracleSegmenter(), OracleMatcher()
+    if name == "exact-ged":
+        return GraphSequencer(seg, match, ExactGEDScorer(), name=name)
+    if name == "position-graph":
+        cfg = GraphSequencerConfig(graph=GraphConfig(kind="position"))
+        return GraphSequencer(seg, match, ExactGEDScorer(), cfg, name=name)
+    if name == "none":
+        return GraphSequencer(seg, match, None, name=name)
+    if name == "simgnn":
+        from declutter.agents.sequencers.simgnn import SimGNNScorer
+
+        return GraphSequencer(seg, match, SimGNNScorer(weights or SIMGNN_WEIGHTS), name=name)
+    raise ValueError(f"unknown sequencer {name!r}; choose from {', '.join(SEQUENCERS)}")

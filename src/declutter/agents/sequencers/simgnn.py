@@ -1,0 +1,25 @@
+"""The learned scorer: SimGNN similarity of each reduced scene graph to the goal graph."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from declutter.agents.sequencers.graph import GraphScorer
+from declutter.graphs.scene_graph import SceneGraph
+
+
+class SimGNNScorer(GraphScorer):
+    name = "simgnn"
+
+    def __init__(self, weights: str | Path):
+        import torch
+
+        from declutter.policies.simgnn import SimGNN
+
+        torch.set_num_threads(1)  # tiny batches: threads cost more than they save
+        self.model = SimGNN.from_pretrained(weights)
+
+    def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
+        return self.model.similarity(graphs, goal)

@@ -1,0 +1,1 @@
+"""Scene graphs (accessibility and position), exact graph edit distance."""

@@ -1,0 +1,49 @@
+"""The current and goal scenes as perception sees them, on the heightmap grid."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from declutter.agents.base import Observation
+from declutter.graphs.scene_graph import GraphConfig, Instances, SceneGraph, SceneGraphBuilder
+from declutter.perception.base import Matcher, Segmenter
+from declutter.simulation.heightmap import WorkspaceConfig, project_label_map
+
+DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed
+
+
+@dataclass
+class PerceivedScene:
+    current: np.ndarray  # instance label map on the heightmap grid
+    goal: np.ndarray
+    match: dict[int, int | None]  # current id -> goal id, None for non-targets
+    done: set[int]  # current ids that sit at their goal
+
+    def current_builder(self, ws: WorkspaceConfig, cfg: GraphConfig) -> SceneGraphBuilder:
+        labels = {i: g for i, g in self.match.items() if g is not None}
+        return SceneGraphBuilder(Instances.from_label_map(self.current, ws, cfg.min_pixels), labels, cfg)
+
+    def goal_graph(self, ws: WorkspaceConfig, cfg: GraphConfig) -> SceneGraph:
+        inst = Instances.from_label_map(self.goal, ws, cfg.min_pixels)
+        return SceneGraphBuilder(inst, {g: g for g in inst.ids}, cfg).graph()
+
+
+def perceive(obs: Observation, segmenter: Segmenter, matcher: Matcher, ws: WorkspaceConfig) -> PerceivedScene:
+    if obs.rgb is None or obs.depth is None:
+        raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
+    seg = segmenter.segment_current(obs)
+    goal_seg = segmenter.segment_goal(obs)
+    match = matcher.match(obs, seg, goal_seg)
+    current = project_label_map(seg, obs.depth, obs.intrinsics, obs.extrinsics, ws)
+    goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
+    done = set()
+    for i, g in match.items():
+        if g is None:
+            continue
+        a, b = current == i, goal == g
+        union = (a | b).sum()
+        if union and (a & b).sum() / union >= DONE_IOU:
+            done.add(i)
+    return PerceivedScene(current, goal, match, done)

@@ -1,0 +1,1 @@
+"""Perception: instance segmentation of RGB-D images and current-to-goal object matching."""

@@ -1,0 +1,1 @@
+"""Learned models, one folder each with its configuration and network (LeRobot style)."""

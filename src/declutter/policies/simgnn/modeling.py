@@ -1,0 +1,135 @@
+"""SimGNN in PyTorch: GCN node embeddings, attention pooling, a neural tensor network and a
+histogram of pairwise node similarities, regressing exp(-normalised GED).
+
+Vertex labels are goal identities, whose numbers mean nothing by themselves; what matters is
+which vertices of the two graphs share one. :func:`encode_pair` therefore gives each pair its
+own one-hot slots: robot, non-target, then the goal objects in the goal graph's vertex order
+(a random permutation of the slots in training, so no slot is special).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from declutter.graphs.scene_graph import NON_TARGET, ROBOT, SceneGraph
+from declutter.policies.simgnn.configuration import SimGNNConfig
+
+
+def encode_pair(
+    g1: SceneGraph, g2: SceneGraph, cfg: SimGNNConfig, rng: np.random.Generator | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """One-hot features (n1, F) and (n2, F) for a pair; slots shared by equal labels."""
+    others = [x for x in list(g2.labels) + list(g1.labels) if x not in (ROBOT, NON_TARGET)]
+    distinct = list(dict.fromkeys(others))
+    if len(distinct) > cfg.max_identities:
+        raise ValueError(
+            f"graph pair names {len(distinct)} distinct objects; this SimGNN was built for at most "
+            f"{cfg.max_identities} (retrain with a larger max_identities)"
+        )
+    slots = rng.permutation(cfg.max_identities)[: len(distinct)] if rng is not None else np.arange(len(distinct))
+    slot = {ROBOT: 0, NON_TARGET: 1, **{x: 2 + int(s) for x, s in zip(distinct, slots)}}
+
+    def feats(g: SceneGraph) -> np.ndarray:
+        x = np.zeros((len(g), cfg.in_features), dtype=np.float32)
+        x[np.arange(len(g)), [slot[lab] for lab in g.labels]] = 1.0
+        return x
+
+    return feats(g1), feats(g2)
+
+
+def batch_graphs(features: list[np.ndarray], adjacency: list[np.ndarray]):
+    """Pad to one batch: X (B, N, F), normalised A-hat (B, N, N), node mask (B, N)."""
+    b, n = len(features), max(len(x) for x in features)
+    f = features[0].shape[1]
+    x = torch.zeros(b, n, f)
+    a = torch.zeros(b, n, n)
+    mask = torch.zeros(b, n)
+    for i, (xi, ai) in enumerate(zip(features, adjacency)):
+        k = len(xi)
+        x[i, :k] = torch.from_numpy(xi)
+        a[i, :k, :k] = torch.from_numpy(np.asarray(ai, dtype=np.float32)) + torch.eye(k)
+        mask[i, :k] = 1.0
+    deg = a.sum(-1).clamp(min=1.0)
+    inv = deg.pow(-0.5) * mask
+    return x, inv[:, :, None] * a * inv[:, None, :], mask
+
+
+class SimGNN(nn.Module):
+    def __init__(self, config: SimGNNConfig | None = None):
+        super().__init__()
+        self.config = cfg = config or SimGNNConfig()
+        dims = (cfg.in_features, *cfg.gcn_dims)
+        self.gcn = nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:]))
+        d = cfg.gcn_dims[-1]
+        self.attention = nn.Linear(d, d, bias=False)
+        self.ntn_w = nn.Parameter(torch.empty(cfg.tensor_neurons, d, d))
+        self.ntn_v = nn.Linear(2 * d, cfg.tensor_neurons)
+        nn.init.xavier_uniform_(self.ntn_w)
+        self.head = nn.Sequential(
+            nn.Linear(cfg.tensor_neurons + cfg.bins, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, 1)
+        )
+
+    def embed(self, x, a, mask):
+        for i, layer in enumerate(self.gcn):
+            x = a @ layer(x)
+            if i < len(self.gcn) - 1:
+                x = torch.relu(x)
+        return x * mask[..., None]
+
+    def pool(self, u, mask):
+        mean = u.sum(1) / mask.sum(1, keepdim=True).clamp(min=1.0)
+        context = torch.tanh(self.attention(mean))  # (B, d)
+        weights = torch.sigmoid((u * context[:, None, :]).sum(-1)) * mask  # (B, N)
+        return (weights[..., None] * u).sum(1)
+
+    def histogram(self, u1, m1, u2, m2):
+        """Normalised histogram of the sigmoid node-pair similarities (no gradient, as in SimGNN)."""
+        s = torch.sigmoid(u1 @ u2.transpose(1, 2)).detach()  # (B, N1, N2)
+        valid = (m1[:, :, None] * m2[:, None, :]).flatten(1)
+        bins = self.config.bins
+        idx = (s.flatten(1) * bins).long().clamp(0, bins - 1)
+        h = torch.zeros(len(s), bins).scatter_add_(1, idx, valid)
+        return h / h.sum(1, keepdim=True).clamp(min=1.0)
+
+    def forward(self, g1, g2):
+        """``g1``, ``g2``: (X, A-hat, mask) batches from :func:`batch_graphs`; returns logits (B,)."""
+        u1, u2 = self.embed(*g1), self.embed(*g2)
+        h1, h2 = self.pool(u1, g1[2]), self.pool(u2, g2[2])
+        bilinear = torch.einsum("bi,kij,bj->bk", h1, self.ntn_w, h2)
+        ntn = torch.relu(bilinear + self.ntn_v(torch.cat([h1, h2], dim=1)))
+        return self.head(torch.cat([ntn, self.histogram(u1, g1[2], u2, g2[2])], dim=1)).squeeze(-1)
+
+    @torch.no_grad()
+    def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
+        if not graphs:
+            return np.zeros(0)
+        pairs = [encode_pair(g, goal, self.config) for g in graphs]
+        g1 = batch_graphs([p[0] for p in pairs], [g.adjacency for g in graphs])
+        g2 = batch_graphs([p[1] for p in pairs], [goal.adjacency] * len(graphs))
+        return torch.sigmoid(self(g1, g2)).numpy().astype(float)
+
+    # ------------------------------------------------------------------ checkpoints
+    def save_pretrained(self, folder: str | Path, extra: dict | None = None) -> None:
+        from declutter.training.checkpoint import save_checkpoint
+
+        save_checkpoint(
+            folder, self.state_dict(), {"model": "simgnn", "config": self.config.to_dict(), **(extra or {})}
+        )
+
+    @classmethod
+    def from_pretrained(cls, folder: str | Path) -> SimGNN:
+        from declutter.training.checkpoint import load_checkpoint
+
+        state, meta = load_checkpoint(folder)
+        if meta.get("model") != "simgnn":
+            raise ValueError(f"{folder} holds a {meta.get('model')!r} checkpoint, not a SimGNN")
+        model = cls(SimGNNConfig.from_dict(meta["config"]))
+        try:
+            model.load_state_dict(state)
+        except RuntimeError as exc:
+            raise ValueError(f"{folder}: weights do not fit the SimGNN architecture in its config.json: {exc}") from exc
+        return model.eval()

@@ -1,0 +1,1 @@
+"""Training of the learned parts: data generation, loops, checkpoints."""

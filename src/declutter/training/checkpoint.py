@@ -1,0 +1,52 @@
+"""Checkpoints as safetensors + JSON (never pickle), written atomically.
+
+A checkpoint folder holds ``model.safetensors`` and ``config.json``. Each file is written to a
+temporary name and renamed, so a killed write leaves the previous checkpoint intact.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+WEIGHTS, CONFIG = "model.safetensors", "config.json"
+
+
+def _atomic(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_checkpoint(folder: str | Path, tensors: dict[str, torch.Tensor], meta: dict) -> None:
+    folder = Path(folder)
+    tensors = {k: v.detach().contiguous().cpu() for k, v in tensors.items()}
+    _atomic(folder / WEIGHTS, lambda tmp: save_file(tensors, tmp))
+    _atomic(folder / CONFIG, lambda tmp: Path(tmp).write_text(json.dumps(meta, indent=2) + "\n"))
+
+
+def load_checkpoint(folder: str | Path) -> tuple[dict[str, torch.Tensor], dict]:
+    folder = Path(folder)
+    if not (folder / WEIGHTS).is_file() or not (folder / CONFIG).is_file():
+        raise FileNotFoundError(f"no checkpoint in {folder}: expected {WEIGHTS} and {CONFIG}")
+    try:
+        meta = json.loads((folder / CONFIG).read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{folder / CONFIG} is not valid JSON: {exc}") from exc
+    try:
+        tensors = load_file(folder / WEIGHTS)
+    except (SafetensorError, OSError, ValueError) as exc:
+        raise ValueError(f"{folder / WEIGHTS} is corrupted or not a safetensors file: {exc}") from exc
+    return tensors, meta

@@ -1,0 +1,172 @@
+"""Train SimGNN on exact-GED graph pairs (``declutter train sequencer``).
+
+Loss: binary cross-entropy between the predicted and the true similarity
+exp(-GED / ((|G1| + |G2|) / 2)), the paper's cross-entropy. Resumable: the model, the Adam
+state and the epoch counter are checkpointed (safetensors + JSON) after every epoch, and each
+epoch's shuffle and slot permutations are drawn from ``Generator([seed, epoch])``, so a
+killed run continues exactly where it stopped.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from collections import defaultdict
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from declutter.agents.sequencers.graph import ged_similarity
+from declutter.policies.simgnn import SimGNN, SimGNNConfig, encode_pair
+from declutter.policies.simgnn.modeling import batch_graphs
+from declutter.training.checkpoint import load_checkpoint, save_checkpoint
+from declutter.training.graph_pairs import GraphPair, load_pairs
+
+
+@dataclass
+class SequencerTrainConfig:
+    epochs: int = 40
+    batch_size: int = 128
+    lr: float = 1e-3
+    weight_decay: float = 5e-4
+    seed: int = 0
+
+
+def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator | None):
+    g1s, g2s, x1, x2, y = [], [], [], [], []
+    for p in pairs:
+        g1, g2 = p.graphs()
+        a, b = encode_pair(g1, g2, cfg, rng)
+        g1s.append(g1.adjacency)
+        g2s.append(g2.adjacency)
+        x1.append(a)
+        x2.append(b)
+        y.append(ged_similarity(p.ged, len(g1), len(g2)))
+    return batch_graphs(x1, g1s), batch_graphs(x2, g2s), torch.tensor(y, dtype=torch.float32)
+
+
+def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256) -> dict:
+    """Similarity MSE and how often the model's pick is an exact-GED pick, per decision."""
+    model.eval()
+    preds, truth = [], []
+    with torch.no_grad():
+        for i in range(0, len(pairs), batch_size):
+            g1, g2, y = _batch(pairs[i : i + batch_size], model.config, None)
+            preds.append(torch.sigmoid(model(g1, g2)))
+            truth.append(y)
+    pred = torch.cat(preds).numpy() if preds else np.zeros(0)
+    true = torch.cat(truth).numpy() if truth else np.zeros(0)
+    decisions = defaultdict(list)
+    for k, p in enumerate(pairs):
+        if p.removed is not None:
+            decisions[(p.scene, p.state)].append(k)
+    agree = [true[ks][int(np.argmax(pred[ks]))] >= true[ks].max() - 1e-9 for ks in decisions.values() if len(ks) > 1]
+    return {
+        "mse": float(np.mean((pred - true) ** 2)) if len(pred) else math.nan,
+        "pick_agreement": float(np.mean(agree)) if agree else math.nan,
+        "decisions": len(agree),
+        "pairs": len(pairs),
+    }
+
+
+def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict, dict]:
+    tensors, meta = {}, {}
+    for k, st in opt.state_dict()["state"].items():
+        for name, v in st.items():
+            if torch.is_tensor(v):
+                tensors[f"optim.{k}.{name}"] = v
+            else:
+                meta[f"{k}.{name}"] = v
+    return tensors, meta
+
+
+def _load_optimizer(opt: torch.optim.Optimizer, tensors: dict, meta: dict) -> None:
+    state = opt.state_dict()
+    per: dict = defaultdict(dict)
+    for key, v in tensors.items():
+        _, k, name = key.split(".", 2)
+        per[int(k)][name] = v
+    for key, v in meta.items():
+        k, name = key.split(".", 1)
+        per[int(k)][name] = v
+    state["state"] = dict(per)
+    opt.load_state_dict(state)
+
+
+def train_sequencer(
+    data: Path,
+    out: Path,
+    train_cfg: SequencerTrainConfig | None = None,
+    model_cfg: SimGNNConfig | None = None,
+    resume: bool = True,
+    progress: bool = True,
+) -> dict:
+    """Train (or continue training) SimGNN on ``data`` (pairs.jsonl); checkpoints in ``out``."""
+    tc, mc = train_cfg or SequencerTrainConfig(), model_cfg or SimGNNConfig()
+    pairs = load_pairs(data)
+    train = [p for p in pairs if not p.test]
+    test = [p for p in pairs if p.test]
+    if not train:
+        raise ValueError(f"{data} holds no training pairs")
+    torch.manual_seed(tc.seed)  # parameter initialisation only; training draws from its generators
+    model = SimGNN(mc)
+    opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    start = 0
+    ckpt = out / "checkpoint"
+    if resume and (ckpt / "config.json").exists():
+        tensors, meta = load_checkpoint(ckpt)
+        model = SimGNN(SimGNNConfig.from_dict(meta["config"]))
+        opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+        model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+        _load_optimizer(opt, {k: v for k, v in tensors.items() if k.startswith("optim.")}, meta["optimizer"])
+        start = meta["epoch"]
+    log_path = out / "log.csv"
+    out.mkdir(parents=True, exist_ok=True)
+    if start == 0:
+        log_path.write_text("epoch,train_loss,test_mse,pick_agreement,seconds\n")
+    loss_fn = torch.nn.BCEWithLogitsLoss()
+    result: dict = {}
+    for epoch in range(start, tc.epochs):
+        t0 = time.time()
+        model.train()
+        rng = np.random.default_rng([tc.seed, epoch])
+        order = rng.permutation(len(train))
+        losses = []
+        batches = range(0, len(order), tc.batch_size)
+        for i in tqdm(batches, desc=f"epoch {epoch + 1}/{tc.epochs}", disable=not progress, leave=False):
+            g1, g2, y = _batch([train[k] for k in order[i : i + tc.batch_size]], model.config, rng)
+            loss = loss_fn(model(g1, g2), y)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.detach()))
+        result = evaluate_pairs(model, test)
+        with log_path.open("a", newline="") as f:
+            csv.writer(f).writerow(
+                [epoch + 1, np.mean(losses), result["mse"], result["pick_agreement"], round(time.time() - t0, 1)]
+            )
+        opt_tensors, opt_meta = _optimizer_tensors(opt)
+        tensors = {**{f"model.{k}": v for k, v in model.state_dict().items()}, **opt_tensors}
+        meta = {
+            "model": "simgnn",
+            "config": model.config.to_dict(),
+            "train": asdict(tc),
+            "epoch": epoch + 1,
+            "optimizer": opt_meta,
+            "test": result,
+        }
+        save_checkpoint(ckpt, tensors, meta)
+        if progress:
+            print(
+                f"epoch {epoch + 1}: loss {np.mean(losses):.4f} test mse {result['mse']:.2e} pick {result['pick_agreement']:.3f}"
+            )
+    model.save_pretrained(
+        out / "model", extra={"train": asdict(tc), "epochs": tc.epochs, "test": result, "data": str(data)}
+    )
+    (out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+    return result

@@ -1,0 +1,51 @@
+import numpy as np
+
+from declutter.agents.sequencers.graph import ExactGEDScorer, GraphSequencer
+from declutter.agents.sequencers.registry import make_sequencer
+from declutter.graphs.perceived import PerceivedScene
+from declutter.perception.oracle import OracleMatcher, OracleSegmenter
+from declutter.simulation.heightmap import WorkspaceConfig
+
+WS = WorkspaceConfig()
+
+
+def _map(*boxes):
+    lm = np.full(WS.shape, -1, dtype=np.int32)
+    for x, y, half, label in boxes:
+        r0, c0 = WS.to_pixel(x - half, y - half)
+        r1, c1 = WS.to_pixel(x + half, y + half)
+        lm[r0:r1, c0:c1] = label
+    return lm
+
+
+def _sequencer(scorer):
+    seq = GraphSequencer(OracleSegmenter(), OracleMatcher(), scorer)
+    seq.rng = np.random.default_rng(0)
+    return seq
+
+
+def test_blocker_of_the_robots_path_goes_first():
+    # Target 1 lies behind non-target 2 as seen from the robot; its goal is open ground.
+    current = _map((0.6, 0.0, 0.02, 1), (0.4, 0.0, 0.02, 2))
+    goal = _map((0.6, 0.15, 0.02, 1))
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set())
+    order = _sequencer(ExactGEDScorer()).rank(scene)
+    assert order == [2, 1]
+
+
+def test_done_targets_are_not_candidates():
+    current = _map((0.6, 0.15, 0.02, 1), (0.4, 0.0, 0.02, 2))
+    goal = _map((0.6, 0.15, 0.02, 1))
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done={1})
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [2]
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(current, goal, {1: 1, 2: None}, done={1, 2})) == []
+
+
+def test_no_graph_baseline_is_seeded():
+    current = _map(*[(0.35 + 0.08 * k, 0.0, 0.02, k + 1) for k in range(5)])
+    scene = PerceivedScene(current, current, {k: k for k in range(1, 6)}, done=set())
+    a = make_sequencer("none")
+    b = make_sequencer("none")
+    a.rng, b.rng = np.random.default_rng(0), np.random.default_rng(0)
+    assert a.rank(scene) == b.rank(scene)
+    assert sorted(a.rank(scene)) == [1, 2, 3, 4, 5]

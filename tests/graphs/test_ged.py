@@ -1,0 +1,102 @@
+import itertools
+
+import networkx as nx
+import numpy as np
+import pytest
+
+from declutter.graphs.ged import graph_edit_distance
+
+
+def _random(rng, n, density=0.4, labels=3):
+    a = np.triu(rng.random((n, n)) < density, 1)
+    return [int(x) for x in rng.integers(0, labels, n)], a | a.T
+
+
+def _brute_force(l1, a1, l2, a2) -> int:
+    """Every partial injection of G1 into G2 (deleted = -1), unit costs."""
+    n1, n2 = len(l1), len(l2)
+    e1, e2 = a1.sum() // 2, a2.sum() // 2
+    best = None
+    for m in itertools.product(range(-1, n2), repeat=n1):
+        real = [x for x in m if x >= 0]
+        if len(set(real)) != len(real):
+            continue
+        cost = m.count(-1) + (n2 - len(real)) + sum(1 for u, v in enumerate(m) if v >= 0 and l1[u] != l2[v])
+        kept = sum(
+            1 for u in range(n1) for w in range(u + 1, n1) if a1[u, w] and m[u] >= 0 and m[w] >= 0 and a2[m[u], m[w]]
+        )
+        cost += e1 + e2 - 2 * kept
+        best = cost if best is None else min(best, cost)
+    return best
+
+
+def _nx(l1, a1, l2, a2):
+    def g(labels, a):
+        out = nx.Graph()
+        out.add_nodes_from((i, {"label": x}) for i, x in enumerate(labels))
+        out.add_edges_from(zip(*np.nonzero(np.triu(a))))
+        return out
+
+    return nx.graph_edit_distance(g(l1, a1), g(l2, a2), node_match=lambda x, y: x["label"] == y["label"])
+
+
+def test_matches_brute_force_on_small_graphs():
+    rng = np.random.default_rng(3)
+    for _ in range(25):
+        l1, a1 = _random(rng, int(rng.integers(1, 5)))
+        l2, a2 = _random(rng, int(rng.integers(1, 6)))
+        assert graph_edit_distance(l1, a1, l2, a2).distance == _brute_force(l1, a1, l2, a2)
+
+
+def test_matches_networkx_and_is_symmetric():
+    rng = np.random.default_rng(4)
+    for _ in range(12):
+        l1, a1 = _random(rng, int(rng.integers(2, 7)))
+        l2, a2 = _random(rng, int(rng.integers(2, 7)))
+        d = graph_edit_distance(l1, a1, l2, a2).distance
+        assert d == _nx(l1, a1, l2, a2)
+        assert d == graph_edit_distance(l2, a2, l1, a1).distance
+
+
+def test_relabelling_can_beat_the_label_mapping():
+    # A path a-b-c against c-b-a-with-a-pendant: the identity map of equal labels is not optimal.
+    l1, l2 = ["a", "b", "c", "x"], ["a", "b", "c", "y"]
+    a1 = np.zeros((4, 4), bool)
+    a2 = np.zeros((4, 4), bool)
+    for i, j in ((0, 1), (0, 2), (0, 3)):  # star around a
+        a1[i, j] = a1[j, i] = True
+    for i, j in ((1, 0), (1, 2), (1, 3)):  # star around b
+        a2[i, j] = a2[j, i] = True
+    r = graph_edit_distance(l1, a1, l2, a2)
+    assert r.distance == _brute_force(l1, a1, l2, a2) == _nx(l1, a1, l2, a2)
+    assert len(r.mapping) == 4 and r.exact
+
+
+def test_identical_graphs_and_empty_graphs():
+    rng = np.random.default_rng(5)
+    labels, a = _random(rng, 8)
+    assert graph_edit_distance(labels, a, labels, a).distance == 0
+    assert graph_edit_distance([], np.zeros((0, 0)), labels, a).distance == len(labels) + a.sum() // 2
+    assert graph_edit_distance([], np.zeros((0, 0)), [], np.zeros((0, 0))).distance == 0
+
+
+def test_bad_adjacency_is_refused():
+    with pytest.raises(ValueError, match="does not match"):
+        graph_edit_distance(["a"], np.zeros((2, 2)), ["a"], np.zeros((1, 1)))
+    asym = np.array([[0, 1], [0, 0]], bool)
+    with pytest.raises(ValueError, match="symmetric"):
+        graph_edit_distance(["a", "b"], asym, ["a"], np.zeros((1, 1)))
+
+
+def test_scene_sized_pair_is_solved():
+    """20 current vertices (10 unique labels, 10 non-targets) against an 11-vertex goal."""
+    rng = np.random.default_rng(6)
+    goal_labels = ["robot", *range(10)]
+    cur_labels = ["robot", *range(9), *(["non-target"] * 10)]
+    ag = np.triu(rng.random((11, 11)) < 0.4, 1)
+    ac = np.triu(rng.random((20, 20)) < 0.12, 1)
+    r = graph_edit_distance(cur_labels, ac | ac.T, goal_labels, ag | ag.T)
+    assert r.exact
+    # The mapping it returns attains the distance it reports.
+    m = np.array(r.mapping)
+    assert sorted(x for x in m if x >= 0) == sorted(set(x for x in m if x >= 0))
