@@ -1,0 +1,37 @@
+import pytest
+
+from declutter.cli.main import main
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["eval", "--sequencer", "psychic", "--episodes", "1"], "unknown sequencer"),
+        (["graph", "--setting", "nope"], "unknown setting"),
+        (["train", "segmentation"], "unknown part"),
+        (["train", "sequencer", "--scenes", "0"], "must be >= 1"),
+        (["bench-ged", "--pairs", "/no/such/pairs.jsonl"], "no pairs file"),
+        (["bench-sequencer", "--sequencers", "oracle"], "reads poses"),
+        (["eval-sequencing", "--sequencers", "none,psychic"], "unknown sequencer"),
+    ],
+)
+def test_bad_graph_command_input(argv, message, capsys, tmp_path):
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_graph_picture(tmp_path, capsys):
+    assert main(["graph", "--setting", "rot-sel", "--seed", "1", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    png = tmp_path / "graph_rot-sel_seed1_ep0.png"
+    assert png.stat().st_size > 10_000 and str(png) in out
+    assert "accessibility: current" in out
+
+
+def test_bench_ged_on_random_pairs(tmp_path, capsys):
+    assert main(["bench-ged", "--random-pairs", "3", "--nx-timeout", "10", "--out", str(tmp_path)]) == 0
+    import json
+
+    result = json.loads((tmp_path / "ged_benchmark.json").read_text())
+    assert result["mismatches"] == [] and result["pairs_compared_with_networkx"] >= 1
