@@ -49,3 +49,12 @@ def test_no_graph_baseline_is_seeded():
     a.rng, b.rng = np.random.default_rng(0), np.random.default_rng(0)
     assert a.rank(scene) == b.rank(scene)
     assert sorted(a.rank(scene)) == [1, 2, 3, 4, 5]
+
+
+def test_empty_and_single_object_scenes():
+    empty = _map()
+    goal = _map((0.6, 0.15, 0.02, 1))
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(empty, goal, {}, set())) == []
+    one = _map((0.5, 0.0, 0.02, 4))
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(one, goal, {4: None}, set())) == [4]
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(one, empty, {4: None}, set())) == [4]

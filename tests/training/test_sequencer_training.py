@@ -48,12 +48,13 @@ def _write_pairs(path, scenes=12, seed=0):
 def test_train_resume_and_determinism(tmp_path):
     data = tmp_path / "pairs.jsonl"
     _write_pairs(data)
-    cfg2 = SequencerTrainConfig(epochs=2, batch_size=8)
-    r = train_sequencer(data, tmp_path / "a", cfg2, TINY, progress=False)
-    assert np.isfinite(r["mse"]) and r["pairs"] == 8  # scenes 0 and 10 are the test scenes
-    # Continue to epoch 3 from the checkpoint; a fresh run straight to 3 must give the same weights.
-    train_sequencer(data, tmp_path / "a", SequencerTrainConfig(epochs=3, batch_size=8), TINY, progress=False)
-    train_sequencer(data, tmp_path / "b", SequencerTrainConfig(epochs=3, batch_size=8), TINY, progress=False)
+    cfg = SequencerTrainConfig(epochs=3, batch_size=8)
+    r = train_sequencer(data, tmp_path / "a", cfg, TINY, progress=False, stop_after=2)  # "killed" after 2
+    assert np.isfinite(r["mse"]) and r["pairs"] == 20  # scenes 0-4 are held out, 4 pairs each
+    assert not (tmp_path / "a" / "model").exists()
+    # Resume to epoch 3 from the checkpoint; a run straight to 3 must give the same weights.
+    train_sequencer(data, tmp_path / "a", cfg, TINY, progress=False)
+    train_sequencer(data, tmp_path / "b", cfg, TINY, progress=False)
     a = SimGNN.from_pretrained(tmp_path / "a" / "model").state_dict()
     b = SimGNN.from_pretrained(tmp_path / "b" / "model").state_dict()
     assert all(np.allclose(a[k].numpy(), b[k].numpy()) for k in a)

@@ -225,7 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = sub.add_parser("train", help="train a learned part (resumable)")
     tr.add_argument("part", help="sequencer")
     tr.add_argument("--scenes", type=int, default=260, help="simulated scenes of graph pairs (train objects)")
-    tr.add_argument("--epochs", type=int, default=40)
+    tr.add_argument("--epochs", type=int, default=150)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--out", default="runs/sequencer")
     tr.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")

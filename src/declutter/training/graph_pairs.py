@@ -4,8 +4,8 @@ Each scene (train objects) is rendered, segmented by the oracle segmenter (train
 may be privileged) and turned into its goal graph and current accessibility graph. Pairs are
 what the sequencer asks about: the current scene with a few objects already taken away (a
 later moment of an episode), and that scene with each further object removed, each against
-the goal graph. Scene ``i`` of seed ``s`` is the same on every machine; test scenes are every
-tenth, so test pairs come from scenes never trained on.
+the goal graph. Scene ``i`` of seed ``s`` is the same on every machine; test scenes (see
+:attr:`GraphPair.test`) are never trained on.
 """
 
 from __future__ import annotations
@@ -42,7 +42,8 @@ class GraphPair:
 
     @property
     def test(self) -> bool:
-        return self.scene % 10 == 0
+        """Held-out scenes: every tenth block of one scene per setting, so all settings appear."""
+        return (self.scene // len(SCENE_SETTINGS)) % 10 == 0
 
 
 def _graph(labels, edges) -> SceneGraph:

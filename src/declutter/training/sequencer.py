@@ -23,31 +23,67 @@ from tqdm import tqdm
 
 from declutter.agents.sequencers.graph import ged_similarity
 from declutter.policies.simgnn import SimGNN, SimGNNConfig, encode_pair
-from declutter.policies.simgnn.modeling import batch_graphs
+from declutter.policies.simgnn.modeling import batch_graphs, graph_features
 from declutter.training.checkpoint import load_checkpoint, save_checkpoint
 from declutter.training.graph_pairs import GraphPair, load_pairs
 
 
 @dataclass
 class SequencerTrainConfig:
-    epochs: int = 40
-    batch_size: int = 128
-    lr: float = 1e-3
+    epochs: int = 150
+    batch_size: int = 64
+    lr: float = 2e-3
     weight_decay: float = 5e-4
     seed: int = 0
+    # Besides the paper's cross-entropy, a pairwise logistic ranking term among the candidates
+    # of one sequencing decision: the sequencer only uses which candidate scores highest, and
+    # their similarities often differ by less than the regression error.
+    rank_weight: float = 1.0
 
 
 def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator | None):
-    g1s, g2s, x1, x2, y = [], [], [], [], []
+    g1s, g2s, x1, x2, y, extra = [], [], [], [], [], []
     for p in pairs:
         g1, g2 = p.graphs()
         a, b = encode_pair(g1, g2, cfg, rng)
+        extra.append(graph_features(g1, g2))
         g1s.append(g1.adjacency)
         g2s.append(g2.adjacency)
         x1.append(a)
         x2.append(b)
         y.append(ged_similarity(p.ged, len(g1), len(g2)))
-    return batch_graphs(x1, g1s), batch_graphs(x2, g2s), torch.tensor(y, dtype=torch.float32)
+    return (
+        batch_graphs(x1, g1s),
+        batch_graphs(x2, g2s),
+        torch.from_numpy(np.stack(extra)),
+        torch.tensor(y, dtype=torch.float32),
+    )
+
+
+def _decision_batches(pairs: list[GraphPair], batch_size: int, rng: np.random.Generator) -> list[list[int]]:
+    """Batches of whole decisions (all pairs of one scene state), in random order."""
+    groups: dict = defaultdict(list)
+    for k, p in enumerate(pairs):
+        groups[(p.scene, p.state)].append(k)
+    keys = list(groups)
+    batches, cur = [], []
+    for g in rng.permutation(len(keys)):
+        cur += groups[keys[g]]
+        if len(cur) >= batch_size:
+            batches.append(cur)
+            cur = []
+    if cur:
+        batches.append(cur)
+    return batches
+
+
+def ranking_loss(logits: torch.Tensor, y: torch.Tensor, group: torch.Tensor) -> torch.Tensor:
+    """Mean softplus(-(s_i - s_j)) over pairs of one group where candidate i is truly better."""
+    better = (group[:, None] == group[None, :]) & (y[:, None] > y[None, :] + 1e-6)
+    if not better.any():
+        return logits.sum() * 0.0
+    diff = logits[:, None] - logits[None, :]
+    return torch.nn.functional.softplus(-diff[better]).mean()
 
 
 def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256) -> dict:
@@ -56,8 +92,8 @@ def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256)
     preds, truth = [], []
     with torch.no_grad():
         for i in range(0, len(pairs), batch_size):
-            g1, g2, y = _batch(pairs[i : i + batch_size], model.config, None)
-            preds.append(torch.sigmoid(model(g1, g2)))
+            g1, g2, extra, y = _batch(pairs[i : i + batch_size], model.config, None)
+            preds.append(torch.sigmoid(model(g1, g2, extra)))
             truth.append(y)
     pred = torch.cat(preds).numpy() if preds else np.zeros(0)
     true = torch.cat(truth).numpy() if truth else np.zeros(0)
@@ -105,8 +141,12 @@ def train_sequencer(
     model_cfg: SimGNNConfig | None = None,
     resume: bool = True,
     progress: bool = True,
+    stop_after: int | None = None,
 ) -> dict:
-    """Train (or continue training) SimGNN on ``data`` (pairs.jsonl); checkpoints in ``out``."""
+    """Train (or continue training) SimGNN on ``data`` (pairs.jsonl); checkpoints in ``out``.
+
+    ``stop_after`` ends this run after that many epochs (as a kill would); resuming continues
+    the same schedule."""
     tc, mc = train_cfg or SequencerTrainConfig(), model_cfg or SimGNNConfig()
     pairs = load_pairs(data)
     train = [p for p in pairs if not p.test]
@@ -131,16 +171,26 @@ def train_sequencer(
         log_path.write_text("epoch,train_loss,test_mse,pick_agreement,seconds\n")
     loss_fn = torch.nn.BCEWithLogitsLoss()
     result: dict = {}
-    for epoch in range(start, tc.epochs):
+    last = tc.epochs if stop_after is None else min(tc.epochs, stop_after)
+    for epoch in range(start, last):
         t0 = time.time()
         model.train()
         rng = np.random.default_rng([tc.seed, epoch])
-        order = rng.permutation(len(train))
+        for group in opt.param_groups:  # cosine decay, a function of the epoch alone (resumable)
+            group["lr"] = tc.lr * 0.5 * (1.0 + math.cos(math.pi * epoch / tc.epochs))
         losses = []
-        batches = range(0, len(order), tc.batch_size)
-        for i in tqdm(batches, desc=f"epoch {epoch + 1}/{tc.epochs}", disable=not progress, leave=False):
-            g1, g2, y = _batch([train[k] for k in order[i : i + tc.batch_size]], model.config, rng)
-            loss = loss_fn(model(g1, g2), y)
+        batches = _decision_batches(train, tc.batch_size, rng)
+        for idx in tqdm(batches, desc=f"epoch {epoch + 1}/{tc.epochs}", disable=not progress, leave=False):
+            chunk = [train[k] for k in idx]
+            g1, g2, extra, y = _batch(chunk, model.config, rng)
+            logits = model(g1, g2, extra)
+            loss = loss_fn(logits, y)
+            if tc.rank_weight > 0:
+                # Only candidates (a removed object) compete; the state's own pair does not.
+                group = torch.tensor(
+                    [hash((p.scene, p.state)) if p.removed is not None else -1 - i for i, p in enumerate(chunk)]
+                )
+                loss = loss + tc.rank_weight * ranking_loss(logits, y, group)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -165,6 +215,8 @@ def train_sequencer(
             print(
                 f"epoch {epoch + 1}: loss {np.mean(losses):.4f} test mse {result['mse']:.2e} pick {result['pick_agreement']:.3f}"
             )
+    if last < tc.epochs:
+        return result
     model.save_pretrained(
         out / "model", extra={"train": asdict(tc), "epochs": tc.epochs, "test": result, "data": str(data)}
     )

@@ -37,10 +37,14 @@ class ExactGEDScorer(GraphScorer):
     name = "exact-ged"
 
     def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
-        out = []
+        out, seen = [], {}
         for g in graphs:
-            d = graph_edit_distance(g.labels, g.adjacency, goal.labels, goal.adjacency).distance
-            out.append(ged_similarity(d, len(g), len(goal)))
+            # Taking out one of several interchangeable objects (say isolated non-targets)
+            # leaves the same labelled graph: solve it once.
+            key = (tuple(map(str, g.labels)), g.adjacency.tobytes())
+            if key not in seen:
+                seen[key] = graph_edit_distance(g.labels, g.adjacency, goal.labels, goal.adjacency).distance
+            out.append(ged_similarity(seen[key], len(g), len(goal)))
         return np.array(out)
 
 

@@ -8,14 +8,20 @@ from dataclasses import asdict, dataclass
 @dataclass(frozen=True)
 class SimGNNConfig:
     max_identities: int = 24  # distinct goal objects a graph pair may name (one-hot slots)
-    gcn_dims: tuple[int, ...] = (64, 32, 16)
+    gcn_dims: tuple[int, ...] = (64, 64, 32)
     tensor_neurons: int = 16  # neural tensor network slices
     bins: int = 16  # pairwise node-similarity histogram
-    hidden: int = 16
+    hidden: int = 32
+    structure_features: bool = True  # per vertex: label also in the other graph, degree, isolated
+    graph_features: bool = True  # to the head: vertex and edge counts of both graphs, shared labels
 
     @property
     def in_features(self) -> int:
-        return self.max_identities + 2  # + robot, + non-target
+        return self.max_identities + 2 + (3 if self.structure_features else 0)  # + robot, + non-target
+
+    @property
+    def graph_feature_dim(self) -> int:
+        return 5 if self.graph_features else 0
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -33,12 +33,26 @@ def encode_pair(
     slots = rng.permutation(cfg.max_identities)[: len(distinct)] if rng is not None else np.arange(len(distinct))
     slot = {ROBOT: 0, NON_TARGET: 1, **{x: 2 + int(s) for x, s in zip(distinct, slots)}}
 
-    def feats(g: SceneGraph) -> np.ndarray:
+    def feats(g: SceneGraph, other: SceneGraph) -> np.ndarray:
         x = np.zeros((len(g), cfg.in_features), dtype=np.float32)
         x[np.arange(len(g)), [slot[lab] for lab in g.labels]] = 1.0
+        if cfg.structure_features:
+            k = cfg.max_identities + 2
+            other_labels = set(other.labels)
+            deg = g.adjacency.sum(1)
+            x[:, k] = [lab in other_labels and lab != NON_TARGET for lab in g.labels]
+            x[:, k + 1] = deg / 5.0
+            x[:, k + 2] = deg == 0
         return x
 
-    return feats(g1), feats(g2)
+    return feats(g1, g2), feats(g2, g1)
+
+
+def graph_features(g1: SceneGraph, g2: SceneGraph) -> np.ndarray:
+    """Sizes of the pair, which any edit distance starts from: vertices, edges, shared labels."""
+    shared = len(set(g1.labels) & set(g2.labels) - {NON_TARGET})
+    e1, e2 = g1.adjacency.sum() / 2, g2.adjacency.sum() / 2
+    return np.array([len(g1) / 20, len(g2) / 20, e1 / 40, e2 / 40, shared / 20], dtype=np.float32)
 
 
 def batch_graphs(features: list[np.ndarray], adjacency: list[np.ndarray]):
@@ -70,7 +84,11 @@ class SimGNN(nn.Module):
         self.ntn_v = nn.Linear(2 * d, cfg.tensor_neurons)
         nn.init.xavier_uniform_(self.ntn_w)
         self.head = nn.Sequential(
-            nn.Linear(cfg.tensor_neurons + cfg.bins, cfg.hidden), nn.ReLU(), nn.Linear(cfg.hidden, 1)
+            nn.Linear(cfg.tensor_neurons + cfg.bins + cfg.graph_feature_dim, cfg.hidden),
+            nn.ReLU(),
+            nn.Linear(cfg.hidden, cfg.hidden // 2),
+            nn.ReLU(),
+            nn.Linear(cfg.hidden // 2, 1),
         )
 
     def embed(self, x, a, mask):
@@ -95,13 +113,19 @@ class SimGNN(nn.Module):
         h = torch.zeros(len(s), bins).scatter_add_(1, idx, valid)
         return h / h.sum(1, keepdim=True).clamp(min=1.0)
 
-    def forward(self, g1, g2):
-        """``g1``, ``g2``: (X, A-hat, mask) batches from :func:`batch_graphs`; returns logits (B,)."""
+    def forward(self, g1, g2, extra=None):
+        """``g1``, ``g2``: (X, A-hat, mask) batches from :func:`batch_graphs`; ``extra``: (B, 5)
+        :func:`graph_features` when the config uses them. Returns logits (B,)."""
         u1, u2 = self.embed(*g1), self.embed(*g2)
         h1, h2 = self.pool(u1, g1[2]), self.pool(u2, g2[2])
         bilinear = torch.einsum("bi,kij,bj->bk", h1, self.ntn_w, h2)
         ntn = torch.relu(bilinear + self.ntn_v(torch.cat([h1, h2], dim=1)))
-        return self.head(torch.cat([ntn, self.histogram(u1, g1[2], u2, g2[2])], dim=1)).squeeze(-1)
+        parts = [ntn, self.histogram(u1, g1[2], u2, g2[2])]
+        if self.config.graph_features:
+            if extra is None:
+                raise ValueError("this SimGNN uses graph features: pass extra=graph_features(...) per pair")
+            parts.append(extra)
+        return self.head(torch.cat(parts, dim=1)).squeeze(-1)
 
     @torch.no_grad()
     def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
@@ -110,7 +134,8 @@ class SimGNN(nn.Module):
         pairs = [encode_pair(g, goal, self.config) for g in graphs]
         g1 = batch_graphs([p[0] for p in pairs], [g.adjacency for g in graphs])
         g2 = batch_graphs([p[1] for p in pairs], [goal.adjacency] * len(graphs))
-        return torch.sigmoid(self(g1, g2)).numpy().astype(float)
+        extra = torch.from_numpy(np.stack([graph_features(g, goal) for g in graphs]))
+        return torch.sigmoid(self(g1, g2, extra)).numpy().astype(float)
 
     # ------------------------------------------------------------------ checkpoints
     def save_pretrained(self, folder: str | Path, extra: dict | None = None) -> None:
