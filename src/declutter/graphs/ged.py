@@ -139,7 +139,7 @@ def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
         return GEDResult(p.n2 + p.e2, (), 0, True)
     # Many edges first: their vertices constrain the edge costs most.
     order = np.array(sorted(range(p.n1), key=lambda u: (-int(p.a1[u].sum()), u)), dtype=np.int64)
-    best_map = _label_mapping(p)
+    best_map = _local_search(p, _label_mapping(p))
     best = p.cost(best_map)
     nodes, exact = 0, True
     # Stack entries: (lower bound, depth, cost so far, images of order[:depth]).
@@ -171,13 +171,37 @@ def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
             full[order[: depth + 1]] = img_child
             full[rest] = assign
             if (c := p.cost(full)) < best:
-                best, best_map = c, full
+                best_map = _local_search(p, full)
+                best = p.cost(best_map)
             if depth + 1 == p.n1 or lb >= best:
                 continue  # a leaf is scored exactly by ``cost``
             kids.append((g_child + h, depth + 1, g_child, img_child))
         kids.sort(key=lambda k: k[0], reverse=True)  # most promising on top
         stack.extend(kids)
     return GEDResult(int(best), tuple(int(x) for x in best_map), nodes, exact)
+
+
+def _local_search(p: _Problem, mapping: np.ndarray) -> np.ndarray:
+    """Improve a complete mapping by swapping two images, or an image for an unused vertex,
+    while that lowers the cost: a good upper bound early prunes most of the search."""
+    best = mapping.copy()
+    cost = p.cost(best)
+    improved = True
+    while improved:
+        improved = False
+        for u in range(p.n1):
+            for v in range(p.n2):
+                if v == best[u]:
+                    continue
+                trial = best.copy()
+                other = np.nonzero(trial == v)[0]
+                if len(other):
+                    trial[other[0]] = trial[u]
+                trial[u] = v
+                c = p.cost(trial)
+                if c < cost:
+                    best, cost, improved = trial, c, True
+    return best
 
 
 def _label_mapping(p: _Problem) -> np.ndarray:
