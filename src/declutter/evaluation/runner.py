@@ -34,7 +34,7 @@ def _run_job(job: EpisodeJob) -> dict:
             "setting": job.setting.name,
             "seed": job.seed,
             "episode": job.index,
-            "agent": job.agent,
+            "agent": job.agent if job.sequencer is None else f"{job.agent}+{job.sequencer}",
             "completed": False,
             "failure": "error",
             "detail": f"{type(exc).__name__}: {exc}",
@@ -113,7 +113,12 @@ def evaluate(
     """Run (or finish) ``episodes`` episodes of one setting into ``out``; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
-    existing = [r for r in read_episodes(path) if r.get("seed") == seed and r.get("setting") == setting.name]
+    name = agent if sequencer is None else f"{agent}+{sequencer}"
+    existing = [
+        r
+        for r in read_episodes(path)
+        if r.get("seed") == seed and r.get("setting") == setting.name and r.get("agent", name) == name
+    ]
     done = {r["episode"] for r in existing}
     # Rewrite the file without any torn last line before appending.
     atomic_write(path, "".join(dumps(r) + "\n" for r in read_episodes(path)))
@@ -136,7 +141,7 @@ def evaluate(
         executor.close()
     records = sorted((r for r in records if r["episode"] < episodes), key=lambda r: r["episode"])
     parts = {"agent": agent, "objects": objects, **describe_parts(agent, sequencer)}
-    summary = summarize(records, setting.name, agent if sequencer is None else f"{agent}+{sequencer}", parts)
+    summary = summarize(records, setting.name, name, parts)
     summary.update(seed=seed, objects=objects, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
     atomic_write(out / "summary.json", dumps(summary, indent=2) + "\n")
     return summary
