@@ -33,6 +33,24 @@ def test_heightmap_of_a_known_box(world):
     assert height[r2, c2] == pytest.approx(0.0, abs=0.003)
 
 
+def test_label_map_puts_each_object_where_it_is(world):
+    from declutter.simulation.heightmap import project_label_map
+
+    model = next(m for m in resolve_objects("test") if m.name == "061_foam_brick")
+    a = world.add_object(model, 0.45, -0.1, 0.0)
+    b = world.add_object(model, 0.6, 0.12, 0.5)
+    world.settle()
+    img = world.render()
+    labels = project_label_map(img.segmentation, img.depth, img.intrinsics, img.extrinsics, world.cfg.workspace)
+    for body, (x, y) in ((a, (0.45, -0.1)), (b, (0.6, 0.12))):
+        r, c = world.cfg.workspace.to_pixel(x, y)
+        assert (labels[r - 3 : r + 4, c - 3 : c + 4] == body).all()
+    r, c = world.cfg.workspace.to_pixel(0.3, 0.2)
+    assert labels[r, c] == world.table  # bare table shows the table's id, not an object's
+    with pytest.raises(ValueError, match="differ in shape"):
+        project_label_map(img.segmentation[:10], img.depth, img.intrinsics, img.extrinsics, world.cfg.workspace)
+
+
 def test_one_physical_grasp_and_place(world):
     model = next(m for m in resolve_objects("test") if m.name == "061_foam_brick")
     body = world.add_object(model, 0.5, -0.05, 0.3)

@@ -170,7 +170,7 @@ def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
             full = np.empty(p.n1, dtype=np.int64)
             full[order[: depth + 1]] = img_child
             full[rest] = assign
-            if (c := p.cost(full)) < best:
+            if p.cost(full) < best:
                 best_map = _local_search(p, full)
                 best = p.cost(best_map)
             if depth + 1 == p.n1 or lb >= best:

@@ -58,16 +58,50 @@ def _project(depth, intrinsics, extrinsics, workspace: WorkspaceConfig):
 
 
 def project_label_map(
-    labels: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray, workspace: WorkspaceConfig
+    labels: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: np.ndarray,
+    extrinsics: np.ndarray,
+    workspace: WorkspaceConfig,
+    fill_holes: int = 3,
 ) -> np.ndarray:
     """Per-pixel instance labels (H, W) int32 moved onto the heightmap grid, the highest point of
-    each cell winning as in :func:`project_heightmap`; -1 where nothing was seen."""
+    each cell winning and unseen cells filled from their highest neighbour, as in
+    :func:`project_heightmap`; -1 where nothing was seen."""
     if labels.shape != depth.shape:
         raise ValueError(f"labels {labels.shape} and depth {depth.shape} differ in shape")
-    rows, cols, _, index = _project(depth, intrinsics, extrinsics, workspace)
+    rows, cols, z, index = _project(depth, intrinsics, extrinsics, workspace)
+    height = np.full(workspace.shape, np.nan, dtype=np.float32)
     out = np.full(workspace.shape, -1, dtype=np.int32)
+    height[rows, cols] = z
     out[rows, cols] = labels.reshape(-1)[index]
+    _fill_from_highest_neighbour(height, [out], fill_holes)
     return out
+
+
+def _fill_from_highest_neighbour(height: np.ndarray, layers: list[np.ndarray], iterations: int) -> None:
+    """Fill NaN cells of ``height`` (and the same cells of each layer) from the highest of their
+    eight neighbours, ``iterations`` times, in place."""
+    n_rows, n_cols = height.shape
+    for _ in range(iterations):
+        holes = np.isnan(height)
+        if not holes.any():
+            break
+        padded = np.pad(height, 1, constant_values=np.nan)
+        padded_layers = [np.pad(x, ((1, 1), (1, 1)) + ((0, 0),) * (x.ndim - 2)) for x in layers]
+        best = np.full_like(height, -np.inf)
+        best_layers = [np.zeros_like(x) for x in layers]
+        for dr in (0, 1, 2):
+            for dc in (0, 1, 2):
+                cand = padded[dr : dr + n_rows, dc : dc + n_cols]
+                better = np.nan_to_num(cand, nan=-np.inf) > best
+                best = np.where(better, cand, best)
+                for bl, pl in zip(best_layers, padded_layers):
+                    bl[better] = pl[dr : dr + n_rows, dc : dc + n_cols][better]
+        fill = holes & np.isfinite(best)
+        height[fill] = best[fill]
+        for x, bl in zip(layers, best_layers):
+            x[fill] = bl[fill]
 
 
 def project_heightmap(
@@ -88,22 +122,6 @@ def project_heightmap(
     color = np.zeros((n_rows, n_cols, 3), dtype=np.uint8)
     height[rows, cols] = z
     color[rows, cols] = colors
-    for _ in range(fill_holes):
-        holes = np.isnan(height)
-        if not holes.any():
-            break
-        padded = np.pad(height, 1, constant_values=np.nan)
-        padded_c = np.pad(color, ((1, 1), (1, 1), (0, 0)))
-        best = np.full_like(height, -np.inf)
-        best_c = np.zeros_like(color)
-        for dr in (0, 1, 2):
-            for dc in (0, 1, 2):
-                cand = padded[dr : dr + n_rows, dc : dc + n_cols]
-                better = np.nan_to_num(cand, nan=-np.inf) > best
-                best = np.where(better, cand, best)
-                best_c[better] = padded_c[dr : dr + n_rows, dc : dc + n_cols][better]
-        fill = holes & np.isfinite(best)
-        height[fill] = best[fill]
-        color[fill] = best_c[fill]
+    _fill_from_highest_neighbour(height, [color], fill_holes)
     height = np.nan_to_num(height, nan=0.0)
     return color, np.clip(height, 0.0, None).astype(np.float32)
