@@ -38,7 +38,7 @@ class SequencerTrainConfig:
     # Besides the paper's cross-entropy, a pairwise logistic ranking term among the candidates
     # of one sequencing decision: the sequencer only uses which candidate scores highest, and
     # their similarities often differ by less than the regression error.
-    rank_weight: float = 1.0
+    rank_weight: float = 0.5
 
 
 def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator | None):
