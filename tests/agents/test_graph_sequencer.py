@@ -58,3 +58,12 @@ def test_empty_and_single_object_scenes():
     one = _map((0.5, 0.0, 0.02, 4))
     assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(one, goal, {4: None}, set())) == [4]
     assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(one, empty, {4: None}, set())) == [4]
+
+
+def test_target_whose_goal_is_covered_comes_last():
+    # Target 1's goal is under target 3; target 3's goal is free. Both accessible.
+    current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.15, 0.02, 3))
+    goal = _map((0.5, -0.15, 0.02, 1), (0.45, 0.0, 0.02, 3))
+    scene = PerceivedScene(current, goal, {1: 1, 3: 3}, done=set())
+    assert scene.goal_taken(1) and not scene.goal_taken(3)
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [3, 1]

@@ -12,6 +12,8 @@ from declutter.perception.base import Matcher, Segmenter
 from declutter.simulation.heightmap import WorkspaceConfig, project_label_map
 
 DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed
+BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
+BLOCKED_MIN = 15
 
 
 @dataclass
@@ -20,6 +22,16 @@ class PerceivedScene:
     goal: np.ndarray
     match: dict[int, int | None]  # current id -> goal id, None for non-targets
     done: set[int]  # current ids that sit at their goal
+
+    def goal_taken(self, i: int) -> bool:
+        """Whether other objects now lie on the goal of current instance ``i`` (a target):
+        moving it now can only go to a buffer."""
+        g = self.match.get(i)
+        if g is None:
+            return False
+        goal = self.goal == g
+        others = goal & (self.current >= 0) & (self.current != i)
+        return int(others.sum()) >= max(BLOCKED_MIN, BLOCKED_FRACTION * int(goal.sum()))
 
     def current_builder(self, ws: WorkspaceConfig, cfg: GraphConfig) -> SceneGraphBuilder:
         labels = {i: g for i, g in self.match.items() if g is not None}

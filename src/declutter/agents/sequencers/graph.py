@@ -2,7 +2,8 @@
 
 The scene with object ``k`` removed is rebuilt from the pixels (corridors that only ``k``
 blocked open up), scored against the goal scene's graph, and the objects are ranked by that
-similarity, best first. Scorers: exact GED, a learned SimGNN, and, as the paper's ablations,
+similarity, best first; targets whose goal other objects now cover come last (their move
+could only be a buffer move). Scorers: exact GED, a learned SimGNN, and, as the paper's ablations,
 exact GED on position graphs and no graph at all (a random accessible order).
 """
 
@@ -92,6 +93,9 @@ class GraphSequencer(Sequencer):
         else:
             goal = scene.goal_graph(self.cfg.workspace, self.cfg.graph)
             score = self.scorer.similarity([builder.graph(removed=i) for i in candidates], goal)
-        self.last = {"candidates": candidates, "score": np.asarray(score).tolist()}
-        ranked = sorted(range(len(candidates)), key=lambda k: (-score[k], candidates[k] not in accessible, k))
+        taken = [scene.goal_taken(i) for i in candidates]
+        self.last = {"candidates": candidates, "score": np.asarray(score).tolist(), "goal_taken": taken}
+        # A target whose goal is covered can only go to a buffer: it comes after the others, in
+        # score order (swap cycles), so no target is shuttled between buffers.
+        ranked = sorted(range(len(candidates)), key=lambda k: (taken[k], -score[k], candidates[k] not in accessible, k))
         return [candidates[k] for k in ranked]
