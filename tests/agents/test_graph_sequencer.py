@@ -61,9 +61,25 @@ def test_empty_and_single_object_scenes():
 
 
 def test_target_whose_goal_is_covered_comes_last():
-    # Target 1's goal is under target 3; target 3's goal is free. Both accessible.
+    # Target 1's goal is under target 3, whose goal is free: 3 first, 1 waits.
     current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.15, 0.02, 3))
     goal = _map((0.5, -0.15, 0.02, 1), (0.45, 0.0, 0.02, 3))
     scene = PerceivedScene(current, goal, {1: 1, 3: 3}, done=set())
     assert scene.goal_taken(1) and not scene.goal_taken(3)
-    assert _sequencer(ExactGEDScorer()).rank(scene) == [3, 1]
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [3]
+    # A swap: each lies on the other's goal, so both are candidates (one goes to a buffer).
+    swap_goal = _map((0.5, -0.15, 0.02, 1), (0.5, 0.15, 0.02, 3))
+    scene = PerceivedScene(current, swap_goal, {1: 1, 3: 3}, done=set())
+    assert sorted(_sequencer(ExactGEDScorer()).rank(scene)) == [1, 3]
+
+
+def test_target_that_blocks_nothing_waits_for_its_goal():
+    # Target 1's goal is under non-target 2; 1 covers no goal, so it is not moved to a buffer.
+    current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.15, 0.02, 2))
+    goal = _map((0.5, -0.15, 0.02, 1))
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set())
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [2]
+    # A placed object grazing a goal does not take it.
+    current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.12, 0.02, 3))
+    goal = _map((0.5, -0.15, 0.02, 1), (0.5, -0.12, 0.02, 3))
+    assert not PerceivedScene(current, goal, {1: 1, 3: 3}, done={3}).goal_taken(1)

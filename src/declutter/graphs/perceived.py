@@ -24,14 +24,26 @@ class PerceivedScene:
     done: set[int]  # current ids that sit at their goal
 
     def goal_taken(self, i: int) -> bool:
-        """Whether other objects now lie on the goal of current instance ``i`` (a target):
-        moving it now can only go to a buffer."""
+        """Whether objects still to move now lie on the goal of current instance ``i`` (a
+        target): moving it now can only go to a buffer. Placed objects block nothing (goals
+        never overlap; a placed neighbour may graze one)."""
         g = self.match.get(i)
         if g is None:
             return False
         goal = self.goal == g
-        others = goal & (self.current >= 0) & (self.current != i)
+        others = goal & (self.current >= 0) & (self.current != i) & ~np.isin(self.current, list(self.done))
         return int(others.sum()) >= max(BLOCKED_MIN, BLOCKED_FRACTION * int(goal.sum()))
+
+    def covers_a_goal(self, i: int) -> bool:
+        """Whether instance ``i`` lies on the goal of another target not yet placed."""
+        mine = self.current == i
+        for j, g in self.match.items():
+            if g is None or j == i or j in self.done:
+                continue
+            goal = self.goal == g
+            if int((goal & mine).sum()) >= max(BLOCKED_MIN, BLOCKED_FRACTION * int(goal.sum())):
+                return True
+        return False
 
     def current_builder(self, ws: WorkspaceConfig, cfg: GraphConfig) -> SceneGraphBuilder:
         labels = {i: g for i, g in self.match.items() if g is not None}

@@ -96,6 +96,8 @@ class GraphSequencer(Sequencer):
         taken = [scene.goal_taken(i) for i in candidates]
         self.last = {"candidates": candidates, "score": np.asarray(score).tolist(), "goal_taken": taken}
         # A target whose goal is covered can only go to a buffer: it comes after the others, in
-        # score order (swap cycles), so no target is shuttled between buffers.
+        # score order, and only if it covers another goal itself (a swap cycle); one that blocks
+        # nothing waits for its goal to clear, so no target is shuttled between buffers.
         ranked = sorted(range(len(candidates)), key=lambda k: (taken[k], -score[k], candidates[k] not in accessible, k))
-        return [candidates[k] for k in ranked]
+        keep = [k for k in ranked if not taken[k] or scene.covers_a_goal(candidates[k])]
+        return [candidates[k] for k in (keep or ranked)]
