@@ -42,6 +42,68 @@ class WorkspaceConfig:
         return b[0, 0] + (row + 0.5) * self.pixel_size, b[1, 0] + (col + 0.5) * self.pixel_size
 
 
+def _project(depth, intrinsics, extrinsics, workspace: WorkspaceConfig):
+    """Cells (rows, cols), heights and source-pixel indices of the visible points, lowest first."""
+    points = depth_to_points(depth, intrinsics, extrinsics).reshape(-1, 3)
+    valid = np.isfinite(points).all(axis=1) & (depth.reshape(-1) > 0)
+    b = workspace.bounds
+    rows = np.floor((points[:, 0] - b[0, 0]) / workspace.pixel_size).astype(np.int64)
+    cols = np.floor((points[:, 1] - b[1, 0]) / workspace.pixel_size).astype(np.int64)
+    n_rows, n_cols = workspace.shape
+    valid &= (rows >= 0) & (rows < n_rows) & (cols >= 0) & (cols < n_cols)
+    index = np.nonzero(valid)[0]
+    order = np.argsort(points[index, 2], kind="stable")  # later (higher) points overwrite lower ones
+    index = index[order]
+    return rows[index], cols[index], points[index, 2], index
+
+
+def project_label_map(
+    labels: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: np.ndarray,
+    extrinsics: np.ndarray,
+    workspace: WorkspaceConfig,
+    fill_holes: int = 3,
+) -> np.ndarray:
+    """Per-pixel instance labels (H, W) int32 moved onto the heightmap grid, the highest point of
+    each cell winning and unseen cells filled from their highest neighbour, as in
+    :func:`project_heightmap`; -1 where nothing was seen."""
+    if labels.shape != depth.shape:
+        raise ValueError(f"labels {labels.shape} and depth {depth.shape} differ in shape")
+    rows, cols, z, index = _project(depth, intrinsics, extrinsics, workspace)
+    height = np.full(workspace.shape, np.nan, dtype=np.float32)
+    out = np.full(workspace.shape, -1, dtype=np.int32)
+    height[rows, cols] = z
+    out[rows, cols] = labels.reshape(-1)[index]
+    _fill_from_highest_neighbour(height, [out], fill_holes)
+    return out
+
+
+def _fill_from_highest_neighbour(height: np.ndarray, layers: list[np.ndarray], iterations: int) -> None:
+    """Fill NaN cells of ``height`` (and the same cells of each layer) from the highest of their
+    eight neighbours, ``iterations`` times, in place."""
+    n_rows, n_cols = height.shape
+    for _ in range(iterations):
+        holes = np.isnan(height)
+        if not holes.any():
+            break
+        padded = np.pad(height, 1, constant_values=np.nan)
+        padded_layers = [np.pad(x, ((1, 1), (1, 1)) + ((0, 0),) * (x.ndim - 2)) for x in layers]
+        best = np.full_like(height, -np.inf)
+        best_layers = [np.zeros_like(x) for x in layers]
+        for dr in (0, 1, 2):
+            for dc in (0, 1, 2):
+                cand = padded[dr : dr + n_rows, dc : dc + n_cols]
+                better = np.nan_to_num(cand, nan=-np.inf) > best
+                best = np.where(better, cand, best)
+                for bl, pl in zip(best_layers, padded_layers):
+                    bl[better] = pl[dr : dr + n_rows, dc : dc + n_cols][better]
+        fill = holes & np.isfinite(best)
+        height[fill] = best[fill]
+        for x, bl in zip(layers, best_layers):
+            x[fill] = bl[fill]
+
+
 def project_heightmap(
     rgb: np.ndarray,
     depth: np.ndarray,
@@ -53,37 +115,13 @@ def project_heightmap(
     """Colour (H, W, 3) uint8 and height above the table (H, W) float32 maps."""
     if depth.ndim != 2 or rgb.shape[:2] != depth.shape:
         raise ValueError(f"rgb {rgb.shape} and depth {depth.shape} do not form one RGB-D image")
-    points = depth_to_points(depth, intrinsics, extrinsics).reshape(-1, 3)
-    colors = rgb.reshape(-1, 3)
-    valid = np.isfinite(points).all(axis=1) & (depth.reshape(-1) > 0)
-    b = workspace.bounds
-    rows = np.floor((points[:, 0] - b[0, 0]) / workspace.pixel_size).astype(np.int64)
-    cols = np.floor((points[:, 1] - b[1, 0]) / workspace.pixel_size).astype(np.int64)
+    rows, cols, z, index = _project(depth, intrinsics, extrinsics, workspace)
+    colors = rgb.reshape(-1, 3)[index]
     n_rows, n_cols = workspace.shape
-    valid &= (rows >= 0) & (rows < n_rows) & (cols >= 0) & (cols < n_cols)
-    rows, cols, z, colors = rows[valid], cols[valid], points[valid, 2], colors[valid]
-    order = np.argsort(z)  # later (higher) points overwrite lower ones in the same cell
-    rows, cols, z, colors = rows[order], cols[order], z[order], colors[order]
     height = np.full((n_rows, n_cols), np.nan, dtype=np.float32)
     color = np.zeros((n_rows, n_cols, 3), dtype=np.uint8)
     height[rows, cols] = z
     color[rows, cols] = colors
-    for _ in range(fill_holes):
-        holes = np.isnan(height)
-        if not holes.any():
-            break
-        padded = np.pad(height, 1, constant_values=np.nan)
-        padded_c = np.pad(color, ((1, 1), (1, 1), (0, 0)))
-        best = np.full_like(height, -np.inf)
-        best_c = np.zeros_like(color)
-        for dr in (0, 1, 2):
-            for dc in (0, 1, 2):
-                cand = padded[dr : dr + n_rows, dc : dc + n_cols]
-                better = np.nan_to_num(cand, nan=-np.inf) > best
-                best = np.where(better, cand, best)
-                best_c[better] = padded_c[dr : dr + n_rows, dc : dc + n_cols][better]
-        fill = holes & np.isfinite(best)
-        height[fill] = best[fill]
-        color[fill] = best_c[fill]
+    _fill_from_highest_neighbour(height, [color], fill_holes)
     height = np.nan_to_num(height, nan=0.0)
     return color, np.clip(height, 0.0, None).astype(np.float32)

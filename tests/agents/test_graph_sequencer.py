@@ -1,0 +1,85 @@
+import numpy as np
+
+from declutter.agents.sequencers.graph import ExactGEDScorer, GraphSequencer
+from declutter.agents.sequencers.registry import make_sequencer
+from declutter.graphs.perceived import PerceivedScene
+from declutter.perception.oracle import OracleMatcher, OracleSegmenter
+from declutter.simulation.heightmap import WorkspaceConfig
+
+WS = WorkspaceConfig()
+
+
+def _map(*boxes):
+    lm = np.full(WS.shape, -1, dtype=np.int32)
+    for x, y, half, label in boxes:
+        r0, c0 = WS.to_pixel(x - half, y - half)
+        r1, c1 = WS.to_pixel(x + half, y + half)
+        lm[r0:r1, c0:c1] = label
+    return lm
+
+
+def _sequencer(scorer):
+    seq = GraphSequencer(OracleSegmenter(), OracleMatcher(), scorer)
+    seq.rng = np.random.default_rng(0)
+    return seq
+
+
+def test_blocker_of_the_robots_path_goes_first():
+    # Target 1 lies behind non-target 2 as seen from the robot; its goal is open ground.
+    current = _map((0.6, 0.0, 0.02, 1), (0.4, 0.0, 0.02, 2))
+    goal = _map((0.6, 0.15, 0.02, 1))
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set())
+    order = _sequencer(ExactGEDScorer()).rank(scene)
+    assert order == [2, 1]
+
+
+def test_done_targets_are_not_candidates():
+    current = _map((0.6, 0.15, 0.02, 1), (0.4, 0.0, 0.02, 2))
+    goal = _map((0.6, 0.15, 0.02, 1))
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done={1})
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [2]
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(current, goal, {1: 1, 2: None}, done={1, 2})) == []
+
+
+def test_no_graph_baseline_is_seeded():
+    current = _map(*[(0.35 + 0.08 * k, 0.0, 0.02, k + 1) for k in range(5)])
+    scene = PerceivedScene(current, current, {k: k for k in range(1, 6)}, done=set())
+    a = make_sequencer("none")
+    b = make_sequencer("none")
+    a.rng, b.rng = np.random.default_rng(0), np.random.default_rng(0)
+    assert a.rank(scene) == b.rank(scene)
+    assert sorted(a.rank(scene)) == [1, 2, 3, 4, 5]
+
+
+def test_empty_and_single_object_scenes():
+    empty = _map()
+    goal = _map((0.6, 0.15, 0.02, 1))
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(empty, goal, {}, set())) == []
+    one = _map((0.5, 0.0, 0.02, 4))
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(one, goal, {4: None}, set())) == [4]
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(one, empty, {4: None}, set())) == [4]
+
+
+def test_target_whose_goal_is_covered_comes_last():
+    # Target 1's goal is under target 3, whose goal is free: 3 first, 1 waits.
+    current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.15, 0.02, 3))
+    goal = _map((0.5, -0.15, 0.02, 1), (0.45, 0.0, 0.02, 3))
+    scene = PerceivedScene(current, goal, {1: 1, 3: 3}, done=set())
+    assert scene.goal_taken(1) and not scene.goal_taken(3)
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [3]
+    # A swap: each lies on the other's goal, so both are candidates (one goes to a buffer).
+    swap_goal = _map((0.5, -0.15, 0.02, 1), (0.5, 0.15, 0.02, 3))
+    scene = PerceivedScene(current, swap_goal, {1: 1, 3: 3}, done=set())
+    assert sorted(_sequencer(ExactGEDScorer()).rank(scene)) == [1, 3]
+
+
+def test_target_that_blocks_nothing_waits_for_its_goal():
+    # Target 1's goal is under non-target 2; 1 covers no goal, so it is not moved to a buffer.
+    current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.15, 0.02, 2))
+    goal = _map((0.5, -0.15, 0.02, 1))
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set())
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [2]
+    # A placed object grazing a goal does not take it.
+    current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.12, 0.02, 3))
+    goal = _map((0.5, -0.15, 0.02, 1), (0.5, -0.12, 0.02, 3))
+    assert not PerceivedScene(current, goal, {1: 1, 3: 3}, done={3}).goal_taken(1)
