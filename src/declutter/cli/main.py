@@ -144,7 +144,13 @@ def cmd_eval_sequencing(args) -> None:
         _check_sequencer(s)
     _check_objects(args.objects)
     out = _writable_dir(args.out)
-    eval_sequencing(out, args.episodes, args.seed, args.workers, args.objects, seqs)
+    sizes = args.sizes.split(",")
+    from declutter.tasks.settings import SEQUENCING_SETTINGS
+
+    for n in sizes:
+        if n not in SEQUENCING_SETTINGS:
+            raise CliError(f"unknown scene size {n!r}; choose from {', '.join(SEQUENCING_SETTINGS)}")
+    eval_sequencing(out, args.episodes, args.seed, args.workers, args.objects, seqs, sizes=sizes)
     print((out / "table3.md").read_text())
     print(f"wrote {out / 'table3.json'} and {out / 'table3.md'}")
 
@@ -236,6 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     es.add_argument("--workers", type=int, default=2)
     es.add_argument("--objects", default="test")
     es.add_argument("--sequencers", default=None, help="comma-separated subset of none,position-graph,exact-ged,simgnn")
+    es.add_argument("--sizes", default="seq-10,seq-20", help="which scene sizes to run (all found are tabulated)")
     es.add_argument("--out", default="runs/sequencing")
     es.set_defaults(fn=cmd_eval_sequencing)
     bg = sub.add_parser("bench-ged", help="exact GED against networkx: values and speed (JSON)")

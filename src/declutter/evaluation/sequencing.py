@@ -19,24 +19,35 @@ PAPER_TABLE3 = {"seq-10": 15.61, "seq-20": 25.45}  # planning steps of the paper
 
 
 def eval_sequencing(
-    out: Path, episodes: int, seed: int, workers: int, objects: str, sequencers=SEQUENCER_ORDER, progress=True
+    out: Path,
+    episodes: int,
+    seed: int,
+    workers: int,
+    objects: str,
+    sequencers=SEQUENCER_ORDER,
+    progress=True,
+    sizes=tuple(SEQUENCING_SETTINGS),
 ) -> dict:
-    results: dict = {}
-    for name, setting in SEQUENCING_SETTINGS.items():
+    """Run the requested cells, then tabulate every cell found under ``out`` (so cells run by
+    separate calls, say with fewer 20-object episodes, end up in one table)."""
+    for name in sizes:
         for seq in sequencers:
-            summary = evaluate(setting, "oracle", episodes, seed, workers, out / name / seq, objects, progress, seq)
-            results.setdefault(name, {})[seq] = summary
+            evaluate(
+                SEQUENCING_SETTINGS[name], "oracle", episodes, seed, workers, out / name / seq, objects, progress, seq
+            )
+    results: dict = {}
+    for name in SEQUENCING_SETTINGS:
+        for seq in SEQUENCER_ORDER:
+            path = out / name / seq / "summary.json"
+            if path.exists():
+                results.setdefault(name, {})[seq] = json.loads(path.read_text())
+    keys = ("episodes", "completion_rate", "planning_steps", "lower_bound", "steps_over_lower_bound")
     report = {
         "fixed_parts": {"segmenter": "oracle", "matcher": "oracle", "grasper": "oracle", "placer": "oracle"},
-        "episodes": episodes,
         "seed": seed,
         "objects": objects,
         "results": {
-            n: {
-                s: {k: r[k] for k in ("completion_rate", "planning_steps", "lower_bound", "steps_over_lower_bound")}
-                | {"decision_seconds_per_step": r["decision_seconds_per_step"]}
-                for s, r in per.items()
-            }
+            n: {s: {k: r[k] for k in keys} | {"failures": r["failures"]} for s, r in per.items()}
             for n, per in results.items()
         },
     }
@@ -52,23 +63,24 @@ def _fmt(x: float, digits: int = 2) -> str:
 def table3_markdown(report: dict) -> str:
     res = report["results"]
     sizes = list(res)
-    head = "| sequencer | " + " | ".join(f"{n}: steps | {n}: steps / LB | {n}: completion %" for n in sizes) + " |"
-    lines = [head, "|" + "---|" * (1 + 3 * len(sizes))]
+    head = "| sequencer | " + " | ".join(f"{n}: episodes | steps | steps / LB | completion %" for n in sizes) + " |"
+    lines = [head, "|" + "---|" * (1 + 4 * len(sizes))]
     seqs = list(dict.fromkeys(s for per in res.values() for s in per))
     for s in seqs:
         cells = []
         for n in sizes:
             r = res[n].get(s, {})
             cells += [
+                str(r.get("episodes", "–")),
                 _fmt(r.get("planning_steps")),
                 _fmt(r.get("steps_over_lower_bound"), 3),
                 _fmt(100 * r.get("completion_rate", math.nan), 1),
             ]
         lines.append(f"| {s} | " + " | ".join(cells) + " |")
-    paper = [f"{PAPER_TABLE3.get(n, math.nan):.2f} | – | –" for n in sizes]
+    paper = [f"– | {PAPER_TABLE3.get(n, math.nan):.2f} | – | –" for n in sizes]
     lines.append("| paper (accessibility graph) | " + " | ".join(paper) + " |")
     note = (
-        f"\n{report['episodes']} episodes per cell, seed {report['seed']}, {report['objects']} objects; planning steps "
+        f"\nSeed {report['seed']}, {report['objects']} objects; planning steps "
         "and steps / lower bound over completed episodes. Fixed parts: " + json.dumps(report["fixed_parts"]) + ".\n"
     )
     return "\n".join(lines) + "\n" + note
