@@ -156,13 +156,15 @@ class SceneGraphBuilder:
         us, vs = np.triu_indices(n, 1)
         # Coarse test first: an object can enter a corridor only if its bounding disc does.
         near = _segment_distances(centre, self.positions[us], self.positions[vs]) < (radius + half)[None, :]
-        for p, j in zip(*np.nonzero(near)):
-            u, v = int(us[p]), int(vs[p])
-            if j + 1 in (u, v):
+        a, b = self.positions[us], self.positions[vs]
+        for j in range(k):  # one vectorised distance test per object, over the corridors it may enter
+            ps = np.nonzero(near[:, j] & (us != j + 1) & (vs != j + 1))[0]
+            if len(ps) == 0:
                 continue
-            d = _segment_distances(outline[j], self.positions[u][None], self.positions[v][None])
-            if d.min() < half:
-                self.blockers[u, v] = self.blockers[v, u] = self.blockers[u, v] | (1 << int(j))
+            hit = _segment_distances(outline[j], a[ps], b[ps]).min(axis=1) < half
+            for p in ps[hit].tolist():
+                u, v = int(us[p]), int(vs[p])
+                self.blockers[u, v] = self.blockers[v, u] = self.blockers[u, v] | (1 << j)
 
     def _proximity(self) -> None:
         pts, owner = self.inst.boundary, self.inst.owner
@@ -189,11 +191,12 @@ class SceneGraphBuilder:
             allowed = 0
             for i in gone:
                 allowed |= 1 << self.inst.ids.index(i)
-            free = np.zeros((len(keep), len(keep)), dtype=bool)
-            for i, u in enumerate(keep):
-                for j in range(i + 1, len(keep)):
-                    v = keep[j]
-                    free[i, j] = free[j, i] = (self.blockers[u, v] & ~allowed) == 0
+            sub = self.blockers[np.ix_(keep, keep)]
+            if len(self.inst.ids) <= 62:  # bit masks fit int64: one vectorised test
+                free = (sub.astype(np.int64) & ~np.int64(allowed)) == 0
+            else:
+                free = np.vectorize(lambda m: (m & ~allowed) == 0, otypes=[bool])(sub)
+            np.fill_diagonal(free, False)
             adj = _robot_component(free)
         ids = [ROBOT_ID] + [self.inst.ids[v - 1] for v in keep[1:]]
         labels = [ROBOT] + [self.labels.get(i, NON_TARGET) for i in ids[1:]]

@@ -72,6 +72,7 @@ class GraphSequencer(Sequencer):
         self.name = name
         self.uses_ground_truth = segmenter.uses_ground_truth or matcher.uses_ground_truth
         self.last: dict = {}
+        self._goal_cache: tuple = (None, None)
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
@@ -91,7 +92,10 @@ class GraphSequencer(Sequencer):
         if self.scorer is None:
             score = self.rng.random(len(candidates))
         else:
-            goal = scene.goal_graph(self.cfg.workspace, self.cfg.graph)
+            key = hash(scene.goal.tobytes())  # the goal image, and so its graph, stays put all episode
+            if self._goal_cache[0] != key:
+                self._goal_cache = (key, scene.goal_graph(self.cfg.workspace, self.cfg.graph))
+            goal = self._goal_cache[1]
             score = self.scorer.similarity([builder.graph(removed=i) for i in candidates], goal)
         taken = [scene.goal_taken(i) for i in candidates]
         self.last = {"candidates": candidates, "score": np.asarray(score).tolist(), "goal_taken": taken}
