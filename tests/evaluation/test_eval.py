@@ -34,3 +34,13 @@ def test_same_seed_same_episodes_and_resume(tmp_path):
         "seconds_per_step",
     ):
         assert key in summary
+
+
+def test_graph_sequencer_runs_a_physical_episode(tmp_path):
+    """The exact-GED sequencer on oracle masks, swapped into the oracle agent, in the real loop."""
+    s = evaluate(TINY, "oracle", 1, 5, 1, tmp_path / "g", "test", progress=False, sequencer="exact-ged")
+    rec = read_episodes(tmp_path / "g" / "episodes.jsonl")[0]
+    assert rec["agent"] == s["agent"] == "oracle+exact-ged"
+    assert rec["planning_steps"] >= 1 and "failure" in rec
+    assert s["parts"]["sequencer"] == "exact-ged" and "sequencer" not in s["parts"]["ground_truth"]
+    assert s["parts"]["segmenter"] == "oracle" and "segmenter" in s["parts"]["ground_truth"]

@@ -1,4 +1,4 @@
-"""Oracle sequencer, grasper and placer: ground truth in, primitives out.
+"""Oracle sequencer and grasper (the placer is in placer.py): ground truth in, primitives out.
 
 They are the upper bound of what the robot layer allows and the reference the learned parts
 are measured against.
@@ -10,12 +10,11 @@ import math
 
 import numpy as np
 
-from declutter.agents.base import Action, Grasper, ModularAgent, Observation, Placer, Sequencer
-from declutter.agents.oracle.grasp_planner import gripper_hits, plan_grasps
+from declutter.agents.base import Action, Grasper, ModularAgent, Observation, Sequencer
+from declutter.agents.oracle.grasp_planner import plan_grasps
 from declutter.agents.oracle.ground_truth import GroundTruth
 from declutter.simulation.primitives import PUSH_LENGTH, push_reachable, reachable_from_above
-from declutter.simulation.robot import FINGERTIP_BELOW_TARGET, NEUTRAL_YAW, Panda
-from declutter.tasks import footprint as fp
+from declutter.simulation.robot import NEUTRAL_YAW, Panda
 from declutter.tasks.metrics import blocking_edges
 
 PLACE_CHECK_Z = 0.05  # grasp-target height at which planners check that a place is reachable
@@ -193,88 +192,7 @@ class OracleGrasper(_OraclePart, Grasper):
         return Action("push", float(start[0]), float(start[1]), yaw, info={"object": obj})
 
 
-class OraclePlacer(_OraclePart, Placer):
-    """Goal pose when the goal is free, else the nearest free buffer; non-targets to the bin.
-
-    When the wrist cannot turn the object to its goal yaw from the present grasp, it sets the
-    object down a quarter turn round, near its goal, so the next grasp can.
-    """
-
-    def reset(self, ground_truth: GroundTruth | None) -> None:
-        super().reset(ground_truth)
-        self.repeats: dict[tuple, int] = {}
-
-    def plan(self, obs: Observation) -> Action:
-        gt = self.gt
-        held = gt.held_body()
-        # A place that could not be executed leaves the hand where it was: then try elsewhere.
-        gpos, _ = gt.world.robot.grasp_target_pose()
-        key = (held, *np.round(gpos, 2))
-        repeats = self.repeats[key] = self.repeats.get(key, 0) + 1
-        if held is None or not gt.is_target(held) or repeats > 2:
-            return Action("place_in_bin", info={"object": held})
-        goal = gt.episode.goal_poses[held]
-        if not gt.goal_blockers(held) and repeats == 1:
-            action = self._gripper_pose_for(held, goal.x, goal.y, goal.yaw, symmetric=True)
-            if action is not None:
-                action.info["to"] = "goal"
-                return action
-            for turn in (math.pi / 2, -math.pi / 2):
-                action = self._buffer_pose(held, turn)
-                if action is not None:
-                    action.info["to"] = "turn"
-                    return action
-        buffer = self._buffer_pose(held)
-        if buffer is not None:
-            return buffer
-        return Action("place_in_bin", info={"object": held, "why": "no buffer"})
-
-    def _gripper_pose_for(self, body: int, x: float, y: float, yaw: float, symmetric: bool) -> Action | None:
-        """Gripper pose that puts the held object at (x, y, yaw), the wrist's choice of equivalent yaws.
-
-        Options whose open fingers, hand or wrist would touch a neighbour at release come last.
-        """
-        gt, w = self.gt, self.gt.world
-        gpos, gyaw = w.robot.grasp_target_pose()
-        order = w.objects[body].symmetry_order if symmetric else 1
-        others = [gt.points(b) for b in gt.active() if b != body]
-        obstacles = np.concatenate(others) if others else np.zeros((0, 3))
-        # Fingertip height at release: the object is set down 8 mm above the table.
-        tip = gpos[2] - FINGERTIP_BELOW_TARGET - float(gt.points(body)[:, 2].min()) + 0.008
-        reachable = [
-            o
-            for o in place_options(w.planar_pose(body), gpos[:2], gyaw, x, y, yaw, order)
-            if reachable_from_above(w.robot, o[0], o[1], o[2], PLACE_CHECK_Z)
-        ]
-        reachable.sort(key=lambda o: gripper_hits(obstacles, o[:2], o[2], 0.0, 0.0, tip))  # stable
-        if not reachable:
-            return None
-        px, py, gy = reachable[0]
-        return Action("place", float(px), float(py), float(gy), info={"object": body})
-
-    def _buffer_pose(self, body: int, turn: float = 0.0) -> Action | None:
-        """A free spot near the goal that is no unfinished target's goal; the object turned by ``turn``."""
-        gt, w = self.gt, self.gt.world
-        ep = gt.episode
-        occupied = [gt.cells(b, dilate=3) for b in gt.active() if b != body]
-        occupied += [ep.goal_cells[t] for t in ep.targets if t != body and not gt.done(t)]
-        occupied = np.unique(np.concatenate(occupied)) if occupied else np.zeros(0, dtype=np.int64)
-        pts = w.objects[body].collision_points()
-        yaw = w.planar_pose(body).yaw + turn
-        goal = ep.goal_poses[body]
-        ws = w.cfg.workspace.bounds
-        xs = np.arange(ws[0, 0] + 0.05, ws[0, 1] - 0.05, 0.03)
-        ys = np.arange(ws[1, 0] + 0.05, ws[1, 1] - 0.05, 0.03)
-        grid = sorted(((x, y) for x in xs for y in ys), key=lambda p: math.hypot(p[0] - goal.x, p[1] - goal.y))
-        for x, y in grid:
-            cells = fp.model_cells(pts, x, y, yaw, dilate=2)
-            if fp.overlap(cells, occupied) == 0 and (turn or fp.overlap(cells, ep.goal_cells[body]) == 0):
-                action = self._gripper_pose_for(body, x, y, yaw, symmetric=False)
-                if action is not None:
-                    action.info["to"] = "buffer"
-                    return action
-        return None
-
-
 def make_oracle_agent() -> ModularAgent:
+    from declutter.agents.oracle.placer import OraclePlacer
+
     return ModularAgent(OracleSequencer(), OracleGrasper(), OraclePlacer(), name="oracle")
