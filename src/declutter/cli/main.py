@@ -230,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     gr.set_defaults(fn=cmd_graph)
     tr = sub.add_parser("train", help="train a learned part (resumable)")
     tr.add_argument("part", help="sequencer")
-    tr.add_argument("--scenes", type=int, default=260, help="simulated scenes of graph pairs (train objects)")
+    tr.add_argument("--scenes", type=int, default=600, help="simulated scenes of graph pairs (train objects)")
     tr.add_argument("--epochs", type=int, default=150)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--out", default="runs/sequencer")
