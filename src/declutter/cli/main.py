@@ -32,9 +32,20 @@ def _writable_dir(path: str) -> Path:
 def _check_common(args) -> None:
     if getattr(args, "agent", None) not in AGENTS:
         raise CliError(f"unknown agent {args.agent!r}; choose from {', '.join(AGENTS)}")
+    _check_objects(args.objects)
+
+
+def _check_objects(spec: str) -> None:
     try:
-        resolve_objects(args.objects)
+        resolve_objects(spec)
     except ObjectSetError as exc:
+        raise CliError(str(exc)) from None
+
+
+def _setting(name: str):
+    try:
+        return get_setting(name)
+    except ValueError as exc:
         raise CliError(str(exc)) from None
 
 
@@ -52,11 +63,7 @@ def cmd_eval(args) -> None:
         raise CliError(f"--episodes must be >= 0, got {args.episodes}")
     if args.workers < 1:
         raise CliError(f"--workers must be >= 1, got {args.workers}")
-    names = list(SETTINGS) if args.all_settings else [args.setting]
-    try:
-        settings = [get_setting(n) for n in names]
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    settings = [_setting(n) for n in (list(SETTINGS) if args.all_settings else [args.setting])]
     _check_common(args)
     _check_sequencer(args.sequencer)
     out = _writable_dir(args.out)
@@ -101,10 +108,7 @@ def cmd_graph(args) -> None:
     from declutter.graphs.draw import draw_graphs
     from declutter.graphs.scene_sample import sample_graph_scene
 
-    try:
-        get_setting(args.setting)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    _setting(args.setting)
     _check_objects(args.objects)
     out = _writable_dir(args.out)
     scene = sample_graph_scene(args.setting, args.seed, args.episode, args.objects)
@@ -143,13 +147,13 @@ def cmd_eval_sequencing(args) -> None:
     for s in seqs:
         _check_sequencer(s)
     _check_objects(args.objects)
-    out = _writable_dir(args.out)
-    sizes = args.sizes.split(",")
     from declutter.tasks.settings import SEQUENCING_SETTINGS
 
+    sizes = args.sizes.split(",")
     for n in sizes:
         if n not in SEQUENCING_SETTINGS:
             raise CliError(f"unknown scene size {n!r}; choose from {', '.join(SEQUENCING_SETTINGS)}")
+    out = _writable_dir(args.out)
     eval_sequencing(out, args.episodes, args.seed, args.workers, args.objects, seqs, sizes=sizes)
     print((out / "table3.md").read_text())
     print(f"wrote {out / 'table3.json'} and {out / 'table3.md'}")
@@ -177,22 +181,12 @@ def cmd_bench_sequencer(args) -> None:
         _check_sequencer(s)
         if s == "oracle":
             raise CliError("the oracle sequencer reads poses, not masks: nothing to time here")
-    try:
-        get_setting(args.setting)
-    except ValueError as exc:
-        raise CliError(str(exc)) from None
+    _setting(args.setting)
     _check_objects(args.objects)
     out = _writable_dir(args.out)
     result = time_decisions(args.setting, args.scenes, args.seed, args.objects, seqs)
     atomic_write(out / "sequencer_timing.json", dumps(result, indent=2) + "\n")
     print(dumps(result, indent=2))
-
-
-def _check_objects(spec: str) -> None:
-    try:
-        resolve_objects(spec)
-    except ObjectSetError as exc:
-        raise CliError(str(exc)) from None
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -95,12 +95,10 @@ def time_decisions(setting: str, scenes: int, seed: int, objects: str, sequencer
 
     from tqdm import tqdm
 
-    from declutter.agents.oracle.ground_truth import GroundTruth
     from declutter.agents.sequencers.registry import make_sequencer
-    from declutter.evaluation.episode import observe
     from declutter.graphs.perceived import perceive
+    from declutter.graphs.scene_sample import observe_start
     from declutter.simulation.objects import resolve_objects
-    from declutter.simulation.primitives import Primitives
     from declutter.simulation.world import World
     from declutter.tasks.scene import SceneRejected, SceneSampler
     from declutter.tasks.settings import get_setting
@@ -115,8 +113,7 @@ def time_decisions(setting: str, scenes: int, seed: int, objects: str, sequencer
                 ep = SceneSampler(world, get_setting(setting), pool).sample(seed, i)
             except SceneRejected:
                 continue
-            gt = GroundTruth(world, ep)
-            obs, gt.image = observe(world, ep, Primitives(world), 0, True)
+            obs, gt = observe_start(world, ep)
             objects_seen.append(len(ep.bodies))
             for name, seq in parts.items():
                 seq.reset(gt)

@@ -16,6 +16,11 @@ BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (a
 BLOCKED_MIN = 15
 
 
+def _covers(mask: np.ndarray, goal: np.ndarray) -> bool:
+    """Whether ``mask`` covers enough of a goal footprint to take it."""
+    return int((mask & goal).sum()) >= max(BLOCKED_MIN, BLOCKED_FRACTION * int(goal.sum()))
+
+
 @dataclass
 class PerceivedScene:
     current: np.ndarray  # instance label map on the heightmap grid
@@ -31,8 +36,8 @@ class PerceivedScene:
         if g is None:
             return False
         goal = self.goal == g
-        others = goal & (self.current >= 0) & (self.current != i) & ~np.isin(self.current, list(self.done))
-        return int(others.sum()) >= max(BLOCKED_MIN, BLOCKED_FRACTION * int(goal.sum()))
+        others = (self.current >= 0) & (self.current != i) & ~np.isin(self.current, list(self.done))
+        return _covers(others, goal)
 
     def covers_a_goal(self, i: int) -> bool:
         """Whether instance ``i`` lies on the goal of another target not yet placed."""
@@ -40,8 +45,7 @@ class PerceivedScene:
         for j, g in self.match.items():
             if g is None or j == i or j in self.done:
                 continue
-            goal = self.goal == g
-            if int((goal & mine).sum()) >= max(BLOCKED_MIN, BLOCKED_FRACTION * int(goal.sum())):
+            if _covers(mine, self.goal == g):
                 return True
         return False
 

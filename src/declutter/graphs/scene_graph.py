@@ -60,14 +60,7 @@ class SceneGraph:
 
     def accessible(self) -> set[int]:
         """Instance ids in the robot's connected component."""
-        seen, queue = {0}, deque([0])
-        while queue:
-            u = queue.popleft()
-            for v in np.nonzero(self.adjacency[u])[0].tolist():
-                if v not in seen:
-                    seen.add(v)
-                    queue.append(v)
-        return {self.ids[v] for v in seen if v != 0}
+        return {self.ids[v] for v in _reached_from_robot(self.adjacency) if v != 0}
 
     def to_networkx(self):
         import networkx as nx
@@ -203,18 +196,24 @@ class SceneGraphBuilder:
         return SceneGraph(ids, labels, adj, self.positions[keep])
 
 
-def _robot_component(free: np.ndarray) -> np.ndarray:
-    """Alg. 1: grow edges breadth-first from the robot vertex over free corridors."""
-    adj = np.zeros_like(free)
+def _reached_from_robot(adjacency: np.ndarray) -> set[int]:
+    """Vertices a breadth-first search from the robot vertex reaches."""
     seen, queue = {0}, deque([0])
     while queue:
         u = queue.popleft()
-        for v in np.nonzero(free[u])[0].tolist():
-            adj[u, v] = adj[v, u] = True
+        for v in np.nonzero(adjacency[u])[0].tolist():
             if v not in seen:
                 seen.add(v)
                 queue.append(v)
-    return adj
+    return seen
+
+
+def _robot_component(free: np.ndarray) -> np.ndarray:
+    """Alg. 1: edges grown breadth-first from the robot vertex over free corridors, which are
+    exactly the free corridors among the vertices that search reaches."""
+    reached = np.zeros(len(free), dtype=bool)
+    reached[list(_reached_from_robot(free))] = True
+    return free & reached[:, None] & reached[None, :]
 
 
 def scene_graph(

@@ -18,7 +18,6 @@ import numpy as np
 from tqdm import tqdm
 
 from declutter.graphs.ged import graph_edit_distance
-from declutter.graphs.perceived import perceive
 from declutter.graphs.scene_graph import GraphConfig, SceneGraph
 from declutter.simulation.heightmap import WorkspaceConfig
 
@@ -70,25 +69,17 @@ def _pair(g: SceneGraph, goal: SceneGraph, scene: int, state: int, removed: int 
 
 def scene_pairs(world, pool, seed: int, scene: int, graph_cfg: GraphConfig, ws: WorkspaceConfig) -> list[dict]:
     """All labelled pairs of one scene (empty if the scene was rejected)."""
-    from declutter.agents.oracle.ground_truth import GroundTruth
-    from declutter.evaluation.episode import observe
-    from declutter.perception.oracle import OracleMatcher, OracleSegmenter
-    from declutter.simulation.primitives import Primitives
+    from declutter.graphs.scene_sample import oracle_perceive
+    from declutter.simulation.world import PhysicsBlowUp
     from declutter.tasks.scene import SceneRejected, SceneSampler
     from declutter.tasks.settings import get_setting
 
     setting = get_setting(SCENE_SETTINGS[scene % len(SCENE_SETTINGS)])
-    from declutter.simulation.world import PhysicsBlowUp
-
     try:
         ep = SceneSampler(world, setting, pool).sample(seed, scene)
     except (SceneRejected, PhysicsBlowUp):
         return []
-    gt = GroundTruth(world, ep)
-    obs, gt.image = observe(world, ep, Primitives(world), 0, True)
-    seg, match = OracleSegmenter(), OracleMatcher()
-    seg.reset(gt)
-    perceived = perceive(obs, seg, match, ws)
+    _, perceived = oracle_perceive(world, ep, ws)
     builder = perceived.current_builder(ws, graph_cfg)
     goal = perceived.goal_graph(ws, graph_cfg)
     rng = np.random.default_rng([seed, scene, 1])

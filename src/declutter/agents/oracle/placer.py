@@ -36,22 +36,27 @@ class OraclePlacer(_OraclePart, Placer):
         if held is None or not gt.is_target(held) or repeats > 2:
             return Action("place_in_bin", info={"object": held})
         goal = gt.episode.goal_poses[held]
+        # Neighbours' surface points, once per decision: every candidate pose is checked against them.
+        others = [gt.points(b) for b in gt.active() if b != held]
+        obstacles = np.concatenate(others) if others else np.zeros((0, 3))
         if not gt.goal_blockers(held) and repeats == 1:
-            action = self._gripper_pose_for(held, goal.x, goal.y, goal.yaw, symmetric=True)
+            action = self._gripper_pose_for(held, goal.x, goal.y, goal.yaw, obstacles, symmetric=True)
             if action is not None:
                 action.info["to"] = "goal"
                 return action
             for turn in (math.pi / 2, -math.pi / 2):
-                action = self._buffer_pose(held, turn)
+                action = self._buffer_pose(held, obstacles, turn)
                 if action is not None:
                     action.info["to"] = "turn"
                     return action
-        buffer = self._buffer_pose(held)
+        buffer = self._buffer_pose(held, obstacles)
         if buffer is not None:
             return buffer
         return Action("place_in_bin", info={"object": held, "why": "no buffer"})
 
-    def _gripper_pose_for(self, body: int, x: float, y: float, yaw: float, symmetric: bool) -> Action | None:
+    def _gripper_pose_for(
+        self, body: int, x: float, y: float, yaw: float, obstacles: np.ndarray, symmetric: bool
+    ) -> Action | None:
         """Gripper pose that puts the held object at (x, y, yaw), the wrist's choice of equivalent yaws.
 
         Options whose open fingers, hand or wrist would touch a neighbour at release come last.
@@ -59,8 +64,6 @@ class OraclePlacer(_OraclePart, Placer):
         gt, w = self.gt, self.gt.world
         gpos, gyaw = w.robot.grasp_target_pose()
         order = w.objects[body].symmetry_order if symmetric else 1
-        others = [gt.points(b) for b in gt.active() if b != body]
-        obstacles = np.concatenate(others) if others else np.zeros((0, 3))
         # Fingertip height at release: the object is set down 8 mm above the table.
         tip = gpos[2] - FINGERTIP_BELOW_TARGET - float(gt.points(body)[:, 2].min()) + 0.008
         reachable = [
@@ -74,7 +77,7 @@ class OraclePlacer(_OraclePart, Placer):
         px, py, gy = reachable[0]
         return Action("place", float(px), float(py), float(gy), info={"object": body})
 
-    def _buffer_pose(self, body: int, turn: float = 0.0) -> Action | None:
+    def _buffer_pose(self, body: int, obstacles: np.ndarray, turn: float = 0.0) -> Action | None:
         """A free spot near the goal that is no unfinished target's goal; the object turned by ``turn``."""
         gt, w = self.gt, self.gt.world
         ep = gt.episode
@@ -91,7 +94,7 @@ class OraclePlacer(_OraclePart, Placer):
         for x, y in grid:
             cells = fp.model_cells(pts, x, y, yaw, dilate=2)
             if fp.overlap(cells, occupied) == 0 and (turn or fp.overlap(cells, ep.goal_cells[body]) == 0):
-                action = self._gripper_pose_for(body, x, y, yaw, symmetric=False)
+                action = self._gripper_pose_for(body, x, y, yaw, obstacles, symmetric=False)
                 if action is not None:
                     action.info["to"] = "buffer"
                     return action
