@@ -56,6 +56,20 @@ def _check_sequencer(name: str | None) -> None:
         raise CliError(f"unknown sequencer {name!r}; choose from {', '.join(SEQUENCERS)}")
 
 
+def _check_perception(sequencer, segmenter, matcher) -> None:
+    from declutter.agents.registry import resolve_parts
+    from declutter.perception.registry import MATCHERS, SEGMENTERS
+
+    if segmenter is not None and segmenter not in SEGMENTERS:
+        raise CliError(f"unknown segmenter {segmenter!r}; choose from {', '.join(SEGMENTERS)}")
+    if matcher is not None and matcher not in MATCHERS:
+        raise CliError(f"unknown matcher {matcher!r}; choose from {', '.join(MATCHERS)}")
+    try:
+        resolve_parts(sequencer, segmenter, matcher)
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+
 def cmd_eval(args) -> None:
     from declutter.evaluation.runner import dumps, evaluate, table2_markdown
 
@@ -66,13 +80,23 @@ def cmd_eval(args) -> None:
     settings = [_setting(n) for n in (list(SETTINGS) if args.all_settings else [args.setting])]
     _check_common(args)
     _check_sequencer(args.sequencer)
+    _check_perception(args.sequencer, args.segmenter, args.matcher)
     out = _writable_dir(args.out)
     summaries = []
     for s in settings:
         target = out / s.name if args.all_settings else out
         summaries.append(
             evaluate(
-                s, args.agent, args.episodes, args.seed, args.workers, target, args.objects, sequencer=args.sequencer
+                s,
+                args.agent,
+                args.episodes,
+                args.seed,
+                args.workers,
+                target,
+                args.objects,
+                sequencer=args.sequencer,
+                segmenter=args.segmenter,
+                matcher=args.matcher,
             )
         )
         print(dumps(summaries[-1], indent=2))
@@ -124,14 +148,18 @@ def cmd_graph(args) -> None:
 
 
 def cmd_train(args) -> None:
+    if args.part in ("segmentation", "matcher"):
+        from declutter.cli.perception import cmd_train_perception
+
+        return cmd_train_perception(args)
     if args.part != "sequencer":
-        raise CliError(f"unknown part {args.part!r}; trainable here: sequencer")
+        raise CliError(f"unknown part {args.part!r}; trainable here: sequencer, segmentation, matcher")
     from declutter.training.graph_pairs import generate
     from declutter.training.sequencer import SequencerTrainConfig, train_sequencer
 
     if args.scenes < 1 or args.epochs < 1:
         raise CliError("--scenes and --epochs must be >= 1")
-    out = _writable_dir(args.out)
+    out = _writable_dir(args.out or "runs/sequencer")
     data = generate(out / "data", args.scenes, seed=args.seed)
     cfg = SequencerTrainConfig(epochs=args.epochs, seed=args.seed)
     result = train_sequencer(data, out, cfg, resume=not args.restart)
@@ -204,6 +232,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--sequencer", default=None, help="swap the sequencing part: oracle, simgnn, exact-ged, position-graph, none"
     )
+    ev.add_argument("--segmenter", default=None, help="learned, geometric or oracle (brings the exact-ged sequencer)")
+    ev.add_argument(
+        "--matcher", default=None, help="learned or oracle (default: learned unless the segmenter is oracle)"
+    )
     ev.set_defaults(fn=cmd_eval)
     demo = sub.add_parser("demo", help="one episode with an animation, goal and final images")
     demo.add_argument("--setting", default="rot-sel", choices=list(SETTINGS))
@@ -223,11 +255,13 @@ def build_parser() -> argparse.ArgumentParser:
     gr.add_argument("--out", default="runs/graphs")
     gr.set_defaults(fn=cmd_graph)
     tr = sub.add_parser("train", help="train a learned part (resumable)")
-    tr.add_argument("part", help="sequencer")
+    tr.add_argument("part", help="sequencer, segmentation or matcher")
     tr.add_argument("--scenes", type=int, default=600, help="simulated scenes of graph pairs (train objects)")
     tr.add_argument("--epochs", type=int, default=150)
     tr.add_argument("--seed", type=int, default=0)
-    tr.add_argument("--out", default="runs/sequencer")
+    tr.add_argument("--out", default=None, help="default: runs/<part>")
+    tr.add_argument("--data", default="runs/perception/data", help="segmentation, matcher: `declutter data` folder")
+    tr.add_argument("--iterations", type=int, default=None, help="segmentation, matcher: training iterations")
     tr.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
     tr.set_defaults(fn=cmd_train)
     es = sub.add_parser("eval-sequencing", help="paper Table 3: planning steps per sequencer")
@@ -255,6 +289,9 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--sequencers", default="simgnn,exact-ged")
     bs.add_argument("--out", default="runs/sequencing")
     bs.set_defaults(fn=cmd_bench_sequencer)
+    from declutter.cli import perception
+
+    perception.register(sub)
     return parser
 
 

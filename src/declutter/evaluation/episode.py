@@ -34,7 +34,9 @@ class EpisodeJob:
     index: int
     agent: str
     objects: str
-    sequencer: str | None = None  # a sequencing part to swap into the agent
+    sequencer: str | None = None  # parts to swap into the agent (see agents.registry)
+    segmenter: str | None = None
+    matcher: str | None = None
 
 
 def observe(

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from declutter.agents.registry import describe_parts, make_agent
+from declutter.agents.registry import agent_label, describe_parts, make_agent
 from declutter.evaluation.episode import EpisodeJob, run_episode
 from declutter.evaluation.executor import make_executor
 from declutter.simulation.objects import resolve_objects
@@ -23,9 +23,10 @@ _WORKER: dict = {}  # per-process simulator cache of a worker (never shared acro
 def _run_job(job: EpisodeJob) -> dict:
     if "world" not in _WORKER:
         _WORKER["world"] = World()
-    key = (job.agent, job.sequencer, job.objects)
+    key = (job.agent, job.sequencer, job.segmenter, job.matcher, job.objects)
     if _WORKER.get("key") != key:
-        _WORKER.update(key=key, agent=make_agent(job.agent, job.sequencer), pool=resolve_objects(job.objects))
+        agent = make_agent(job.agent, job.sequencer, job.segmenter, job.matcher)
+        _WORKER.update(key=key, agent=agent, pool=resolve_objects(job.objects))
     try:
         return run_episode(_WORKER["world"], _WORKER["agent"], job.setting, _WORKER["pool"], job.seed, job.index)
     except Exception as exc:  # a broken episode is recorded; the run goes on
@@ -34,7 +35,7 @@ def _run_job(job: EpisodeJob) -> dict:
             "setting": job.setting.name,
             "seed": job.seed,
             "episode": job.index,
-            "agent": job.agent if job.sequencer is None else f"{job.agent}+{job.sequencer}",
+            "agent": agent_label(job.agent, job.sequencer, job.segmenter, job.matcher),
             "completed": False,
             "failure": "error",
             "detail": f"{type(exc).__name__}: {exc}",
@@ -109,11 +110,13 @@ def evaluate(
     objects: str,
     progress=True,
     sequencer: str | None = None,
+    segmenter: str | None = None,
+    matcher: str | None = None,
 ) -> dict:
     """Run (or finish) ``episodes`` episodes of one setting into ``out``; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
-    name = agent if sequencer is None else f"{agent}+{sequencer}"
+    name = agent_label(agent, sequencer, segmenter, matcher)
     existing = [
         r
         for r in read_episodes(path)
@@ -122,7 +125,11 @@ def evaluate(
     done = {r["episode"] for r in existing}
     # Rewrite the file without any torn last line before appending.
     atomic_write(path, "".join(dumps(r) + "\n" for r in read_episodes(path)))
-    jobs = [EpisodeJob(setting, seed, i, agent, objects, sequencer) for i in range(episodes) if i not in done]
+    jobs = [
+        EpisodeJob(setting, seed, i, agent, objects, sequencer, segmenter, matcher)
+        for i in range(episodes)
+        if i not in done
+    ]
     executor = make_executor(min(workers, max(1, len(jobs))))
     records = existing[:]
     try:
@@ -140,7 +147,7 @@ def evaluate(
     finally:
         executor.close()
     records = sorted((r for r in records if r["episode"] < episodes), key=lambda r: r["episode"])
-    parts = {"agent": agent, "objects": objects, **describe_parts(agent, sequencer)}
+    parts = {"agent": agent, "objects": objects, **describe_parts(agent, sequencer, segmenter, matcher)}
     summary = summarize(records, setting.name, name, parts)
     summary.update(seed=seed, objects=objects, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
     atomic_write(out / "summary.json", dumps(summary, indent=2) + "\n")

@@ -27,6 +27,7 @@ class PerceivedScene:
     goal: np.ndarray
     match: dict[int, int | None]  # current id -> goal id, None for non-targets
     done: set[int]  # current ids that sit at their goal
+    image_labels: np.ndarray | None = None  # the current image's segmentation (camera pixels)
 
     def goal_taken(self, i: int) -> bool:
         """Whether objects still to move now lie on the goal of current instance ``i`` (a
@@ -74,4 +75,4 @@ def perceive(obs: Observation, segmenter: Segmenter, matcher: Matcher, ws: Works
         union = (a | b).sum()
         if union and (a & b).sum() / union >= DONE_IOU:
             done.add(i)
-    return PerceivedScene(current, goal, match, done)
+    return PerceivedScene(current, goal, match, done, seg)

@@ -41,3 +41,39 @@ class Matcher(ABC):
 
 def instance_ids(segmentation: np.ndarray) -> list[int]:
     return [int(i) for i in np.unique(segmentation) if i >= 0]
+
+
+class ImageSegmenter(Segmenter):
+    """A segmenter that sees pixels only: one ``segment`` for both images, the goal's result
+    kept for the episode (the goal image never changes), objects off the workspace dropped."""
+
+    def __init__(self, workspace_bounds: np.ndarray | None = None):
+        from declutter.simulation.heightmap import WorkspaceConfig
+
+        self.bounds = WorkspaceConfig().bounds if workspace_bounds is None else workspace_bounds
+        self._goal: tuple = (None, None)
+
+    def reset(self, ground_truth=None) -> None:
+        self._goal = (None, None)
+
+    @abstractmethod
+    def segment_image(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, extrinsics) -> np.ndarray:
+        """(H, W) int32 instance ids, -1 for background."""
+
+    def segment(self, rgb, depth, intrinsics, extrinsics) -> np.ndarray:
+        from declutter.perception.inputs import check_rgbd, keep_in_workspace
+
+        rgb, depth = check_rgbd(rgb, depth)
+        labels = self.segment_image(rgb, depth, intrinsics, extrinsics)
+        return keep_in_workspace(labels, depth, intrinsics, extrinsics, self.bounds)
+
+    def segment_current(self, obs: Observation) -> np.ndarray:
+        if obs.rgb is None or obs.depth is None:
+            raise ValueError("this observation carries no current image to segment")
+        return self.segment(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics)
+
+    def segment_goal(self, obs: Observation) -> np.ndarray:
+        key = hash(obs.goal_depth.tobytes())
+        if self._goal[0] != key:
+            self._goal = (key, self.segment(obs.goal_rgb, obs.goal_depth, obs.intrinsics, obs.extrinsics))
+        return self._goal[1]

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections import defaultdict
 from pathlib import Path
 
 import torch
@@ -50,3 +51,28 @@ def load_checkpoint(folder: str | Path) -> tuple[dict[str, torch.Tensor], dict]:
     except (SafetensorError, OSError, ValueError) as exc:
         raise ValueError(f"{folder / WEIGHTS} is corrupted or not a safetensors file: {exc}") from exc
     return tensors, meta
+
+
+def optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict, dict]:
+    """Adam-style state as tensors (for safetensors) and plain numbers (for JSON)."""
+    tensors, meta = {}, {}
+    for k, st in opt.state_dict()["state"].items():
+        for name, v in st.items():
+            if torch.is_tensor(v):
+                tensors[f"optim.{k}.{name}"] = v
+            else:
+                meta[f"{k}.{name}"] = v
+    return tensors, meta
+
+
+def load_optimizer(opt: torch.optim.Optimizer, tensors: dict, meta: dict) -> None:
+    state = opt.state_dict()
+    per: dict = defaultdict(dict)
+    for key, v in tensors.items():
+        _, k, name = key.split(".", 2)
+        per[int(k)][name] = v
+    for key, v in meta.items():
+        k, name = key.split(".", 1)
+        per[int(k)][name] = v
+    state["state"] = dict(per)
+    opt.load_state_dict(state)

@@ -24,7 +24,7 @@ from tqdm import tqdm
 from declutter.agents.sequencers.graph import ged_similarity
 from declutter.policies.simgnn import SimGNN, SimGNNConfig, encode_pair
 from declutter.policies.simgnn.modeling import batch_graphs, graph_features
-from declutter.training.checkpoint import load_checkpoint, save_checkpoint
+from declutter.training.checkpoint import load_checkpoint, load_optimizer, optimizer_tensors, save_checkpoint
 from declutter.training.graph_pairs import GraphPair, load_pairs
 
 
@@ -110,30 +110,6 @@ def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256)
     }
 
 
-def _optimizer_tensors(opt: torch.optim.Optimizer) -> tuple[dict, dict]:
-    tensors, meta = {}, {}
-    for k, st in opt.state_dict()["state"].items():
-        for name, v in st.items():
-            if torch.is_tensor(v):
-                tensors[f"optim.{k}.{name}"] = v
-            else:
-                meta[f"{k}.{name}"] = v
-    return tensors, meta
-
-
-def _load_optimizer(opt: torch.optim.Optimizer, tensors: dict, meta: dict) -> None:
-    state = opt.state_dict()
-    per: dict = defaultdict(dict)
-    for key, v in tensors.items():
-        _, k, name = key.split(".", 2)
-        per[int(k)][name] = v
-    for key, v in meta.items():
-        k, name = key.split(".", 1)
-        per[int(k)][name] = v
-    state["state"] = dict(per)
-    opt.load_state_dict(state)
-
-
 def train_sequencer(
     data: Path,
     out: Path,
@@ -163,7 +139,7 @@ def train_sequencer(
         model = SimGNN(SimGNNConfig.from_dict(meta["config"]))
         opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
         model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-        _load_optimizer(opt, {k: v for k, v in tensors.items() if k.startswith("optim.")}, meta["optimizer"])
+        load_optimizer(opt, {k: v for k, v in tensors.items() if k.startswith("optim.")}, meta["optimizer"])
         start = meta["epoch"]
     log_path = out / "log.csv"
     out.mkdir(parents=True, exist_ok=True)
@@ -200,7 +176,7 @@ def train_sequencer(
             csv.writer(f).writerow(
                 [epoch + 1, np.mean(losses), result["mse"], result["pick_agreement"], round(time.time() - t0, 1)]
             )
-        opt_tensors, opt_meta = _optimizer_tensors(opt)
+        opt_tensors, opt_meta = optimizer_tensors(opt)
         tensors = {**{f"model.{k}": v for k, v in model.state_dict().items()}, **opt_tensors}
         meta = {
             "model": "simgnn",

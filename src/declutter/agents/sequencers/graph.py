@@ -73,6 +73,7 @@ class GraphSequencer(Sequencer):
         self.uses_ground_truth = segmenter.uses_ground_truth or matcher.uses_ground_truth
         self.last: dict = {}
         self._goal_cache: tuple = (None, None)
+        self.last_image_labels: np.ndarray | None = None  # the current image's segmentation, last decision
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
@@ -81,6 +82,7 @@ class GraphSequencer(Sequencer):
 
     def order(self, obs: Observation) -> list[int]:
         scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace)
+        self.last_image_labels = scene.image_labels
         return self.rank(scene)
 
     def rank(self, scene: PerceivedScene) -> list[int]:

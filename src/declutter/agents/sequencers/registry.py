@@ -10,17 +10,21 @@ SEQUENCERS = ("oracle", "simgnn", "exact-ged", "position-graph", "none")
 SIMGNN_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "simgnn"
 
 
-def make_sequencer(name: str, weights: str | Path | None = None) -> Sequencer:
-    """``oracle``: ground-truth ordering; the rest rank from (oracle, for now) segmentation masks."""
+def make_sequencer(
+    name: str, weights: str | Path | None = None, segmenter: str = "oracle", matcher: str = "oracle"
+) -> Sequencer:
+    """``oracle``: ground-truth ordering; the rest rank instances of the named segmenter's masks."""
     from declutter.agents.sequencers.graph import ExactGEDScorer, GraphSequencer, GraphSequencerConfig
     from declutter.graphs.scene_graph import GraphConfig
-    from declutter.perception.oracle import OracleMatcher, OracleSegmenter
+    from declutter.perception.registry import make_matcher, make_segmenter
 
     if name == "oracle":
         from declutter.agents.oracle.parts import OracleSequencer
 
         return OracleSequencer()
-    seg, match = OracleSegmenter(), OracleMatcher()
+    if name not in SEQUENCERS:
+        raise ValueError(f"unknown sequencer {name!r}; choose from {', '.join(SEQUENCERS)}")
+    seg, match = make_segmenter(segmenter), make_matcher(matcher)
     if name == "exact-ged":
         return GraphSequencer(seg, match, ExactGEDScorer(), name=name)
     if name == "position-graph":

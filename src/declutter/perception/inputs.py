@@ -1,0 +1,95 @@
+"""Checks and network inputs for RGB-D images, shared by every segmenter.
+
+Bad images are refused here with an error that names the problem, before any library sees them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from declutter.simulation.camera import depth_to_points
+
+MAX_DEPTH = 3.0  # m: readings beyond this (or non-finite, or <= 0) count as missing
+
+
+class ImageError(ValueError):
+    """An RGB-D image a segmenter cannot use (shape, dtype, values)."""
+
+
+def check_rgbd(rgb: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validated (uint8 rgb, float32 depth with missing readings as 0)."""
+    if not isinstance(rgb, np.ndarray) or not isinstance(depth, np.ndarray):
+        raise ImageError("rgb and depth must be numpy arrays")
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ImageError(f"rgb must be (H, W, 3), got shape {rgb.shape}")
+    if rgb.dtype != np.uint8:
+        raise ImageError(f"rgb must be uint8, got {rgb.dtype}")
+    if depth.ndim != 2 or depth.shape != rgb.shape[:2]:
+        raise ImageError(f"depth must be (H, W) = {rgb.shape[:2]}, got shape {depth.shape}")
+    if not np.issubdtype(depth.dtype, np.floating):
+        raise ImageError(f"depth must be float metres, got {depth.dtype}")
+    if rgb.shape[0] % 2 or rgb.shape[1] % 2:
+        raise ImageError(f"image sides must be even, got {rgb.shape[:2]}")
+    depth = np.where(np.isfinite(depth) & (depth > 0) & (depth < MAX_DEPTH), depth, 0.0).astype(np.float32)
+    return rgb, depth
+
+
+def world_points(depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World points (H, W, 3) of every pixel and the valid-reading mask."""
+    valid = depth > 0
+    pts = depth_to_points(np.where(valid, depth, 1.0), intrinsics, extrinsics)
+    return pts, valid
+
+
+def downsample_rgbd(
+    rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, factor: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Colour averaged over factor x factor blocks, depth subsampled (no mixing across edges),
+    and the intrinsics of the subsampled grid (pixel (i, j) is full-resolution pixel
+    (factor*i, factor*j))."""
+    if factor == 1:
+        return rgb, depth, intrinsics
+    h, w = depth.shape
+    small = rgb.reshape(h // factor, factor, w // factor, factor, 3).mean(axis=(1, 3)).astype(np.uint8)
+    k = np.array(intrinsics, dtype=float, copy=True)
+    k[0, 0] /= factor
+    k[1, 1] /= factor
+    k[0, 2] = 0.5 + (k[0, 2] - 0.5) / factor
+    k[1, 2] = 0.5 + (k[1, 2] - 0.5) / factor
+    return small, depth[::factor, ::factor], k
+
+
+def network_input(rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray) -> np.ndarray:
+    """(5, H, W) float32 from an RGB-D image at network resolution: RGB in [-0.5, 0.5], height
+    above the table in decimetres (0 where unknown), and the valid-reading flag. Height makes
+    the input independent of where the camera stands."""
+    pts, valid = world_points(depth, intrinsics, extrinsics)
+    height = np.where(valid, np.clip(pts[..., 2], -0.05, 0.5), 0.0) * 10.0
+    colour = rgb.astype(np.float32).transpose(2, 0, 1) / 255.0 - 0.5
+    return np.concatenate([colour, height[None], valid[None].astype(np.float32)], axis=0).astype(np.float32)
+
+
+def keep_in_workspace(
+    labels: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: np.ndarray,
+    extrinsics: np.ndarray,
+    bounds: np.ndarray,
+    margin=0.02,
+) -> np.ndarray:
+    """Labels with every instance whose median point lies off the workspace (in the bin, on the
+    robot) removed, and the rest renumbered 0..n-1 in order of appearance."""
+    pts, valid = world_points(depth, intrinsics, extrinsics)
+    out = np.full(labels.shape, -1, dtype=np.int32)
+    k = 0
+    for i in np.unique(labels):
+        if i < 0:
+            continue
+        m = (labels == i) & valid
+        if not m.any():
+            continue
+        x, y = np.median(pts[m][:, 0]), np.median(pts[m][:, 1])
+        if bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin:
+            out[labels == i] = k
+            k += 1
+    return out

@@ -1,0 +1,77 @@
+"""The learned matcher: MatchNet descriptors of both scenes' objects, one-to-one by the
+Hungarian method. Every goal object is in the current scene, so each goal instance takes
+its best current partner (unless the similarity is below ``min_similarity``); current
+instances left over are the non-targets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from scipy.optimize import linear_sum_assignment
+
+from declutter.agents.base import Observation
+from declutter.perception.base import Matcher
+from declutter.perception.matching.crops import TopDownScene, object_crop, top_down
+from declutter.perception.matching.modeling import MatchNet
+from declutter.perception.matching.rotation import estimate_rotation
+
+MATCHNET_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "matchnet"
+
+
+class LearnedMatcher(Matcher):
+    name = "learned"
+
+    def __init__(self, weights: str | Path | MatchNet | None = None):
+        self.model = weights if isinstance(weights, MatchNet) else MatchNet.from_pretrained(weights or MATCHNET_WEIGHTS)
+        self.model.eval()
+        self._goal: tuple = (None, None, None)
+        self.last: dict = {}
+
+    def reset(self, ground_truth=None) -> None:
+        self._goal = (None, None, None)
+
+    @torch.no_grad()
+    def describe(self, scene: TopDownScene) -> tuple[list[int], np.ndarray]:
+        c = self.model.config
+        ids = scene.ids
+        if not ids:
+            return ids, np.zeros((0, c.embedding), dtype=np.float32)
+        crops = np.stack([object_crop(scene, i, c.crop_cells, c.crop_stride) for i in ids])
+        return ids, self.model(torch.from_numpy(crops)).numpy()
+
+    def _goal_scene(self, obs: Observation, goal: np.ndarray):
+        key = hash(goal.tobytes())
+        if self._goal[0] != key:
+            scene = top_down(obs.goal_rgb, obs.goal_depth, goal, obs.intrinsics, obs.extrinsics)
+            self._goal = (key, scene, self.describe(scene))
+        return self._goal[1], self._goal[2]
+
+    def match(self, obs: Observation, current: np.ndarray, goal: np.ndarray) -> dict[int, int | None]:
+        if obs.rgb is None or obs.depth is None:
+            raise ValueError("matching needs the current RGB-D image; this observation has none")
+        cur = top_down(obs.rgb, obs.depth, current, obs.intrinsics, obs.extrinsics)
+        goal_scene, (g_ids, g_desc) = self._goal_scene(obs, goal)
+        c_ids, c_desc = self.describe(cur)
+        out: dict[int, int | None] = {int(i): None for i in np.unique(current) if i >= 0}
+        similarity = g_desc @ c_desc.T
+        if len(g_ids) and len(c_ids):
+            rows, cols = linear_sum_assignment(-similarity)
+            for r, k in zip(rows, cols):
+                if similarity[r, k] >= self.model.config.min_similarity:
+                    out[c_ids[k]] = g_ids[r]
+        self.last = {"current": cur, "goal": goal_scene, "similarity": similarity, "goal_ids": g_ids, "ids": c_ids}
+        return out
+
+    def rotations(self, match: dict[int, int | None]) -> dict[int, float]:
+        """Planar yaw change (radians) from current to goal of every matched instance of the
+        last :meth:`match` call."""
+        cur, goal = self.last.get("current"), self.last.get("goal")
+        if cur is None:
+            raise RuntimeError("call match() before rotations()")
+        out = {}
+        for i, g in match.items():
+            if g is not None and i in cur.ids and g in goal.ids:
+                out[i] = estimate_rotation(cur, i, goal, g)[0]
+        return out

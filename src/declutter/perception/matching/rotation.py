@@ -1,0 +1,54 @@
+"""Planar rotation of a matched object between two top-down views, by template matching.
+
+The object's cells in the current view are turned about their centroid, moved onto the goal
+centroid and compared with the goal view (mask overlap weighted by colour and height
+agreement); a coarse 5-degree sweep is refined to 1 degree. No learning, so it works the same
+on objects never seen.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from declutter.perception.matching.crops import TopDownScene
+
+
+def _features(scene: TopDownScene, cells: np.ndarray) -> np.ndarray:
+    r, c = cells[:, 0], cells[:, 1]
+    return np.concatenate([scene.colour[r, c] / 255.0, scene.height[r, c, None] * 10.0], axis=1)
+
+
+def _score(angles, pts, feats, goal: TopDownScene, g: int, centre) -> np.ndarray:
+    n = goal.labels.shape[0]
+    c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
+    rr = np.round(c * pts[:, 0] - s * pts[:, 1] + centre[0]).astype(int)
+    cc = np.round(s * pts[:, 0] + c * pts[:, 1] + centre[1]).astype(int)
+    ok = (rr >= 0) & (rr < n) & (cc >= 0) & (cc < n)
+    rr, cc = np.where(ok, rr, 0), np.where(ok, cc, 0)
+    inside = ok & (goal.labels[rr, cc] == g)
+    gf = np.concatenate([goal.colour[rr, cc] / 255.0, goal.height[rr, cc, None] * 10.0], axis=-1)
+    agree = np.exp(-((gf - feats[None]) ** 2).sum(axis=-1) / 0.05)
+    return (inside * agree).mean(axis=1)
+
+
+def estimate_rotation(
+    current: TopDownScene, i: int, goal: TopDownScene, g: int, max_points: int = 600
+) -> tuple[float, float]:
+    """(yaw change in radians, in (-pi, pi]; score in [0, 1]) of current instance ``i`` to goal ``g``."""
+    cells = np.argwhere(current.labels == i)
+    goal_cells = np.argwhere(goal.labels == g)
+    if len(cells) == 0 or len(goal_cells) == 0:
+        return 0.0, 0.0
+    if len(cells) > max_points:  # an even subsample, the same for every call
+        cells = cells[np.linspace(0, len(cells) - 1, max_points).astype(int)]
+    feats = _features(current, cells)
+    pts = cells - current.centroid(i)
+    centre = goal_cells.mean(axis=0)
+    coarse = np.radians(np.arange(0, 360, 5))
+    score = _score(coarse, pts, feats, goal, g, centre)
+    best = coarse[int(np.argmax(score))]
+    fine = best + np.radians(np.arange(-5, 6, 1))
+    fscore = _score(fine, pts, feats, goal, g, centre)
+    k = int(np.argmax(fscore))
+    yaw = float(np.angle(np.exp(1j * fine[k])))
+    return yaw, float(fscore[k])

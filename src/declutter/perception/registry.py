@@ -1,0 +1,38 @@
+"""Segmenters and matchers by name, as ``--segmenter`` / ``--matcher`` choose them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from declutter.perception.base import Matcher, Segmenter
+
+SEGMENTERS = ("learned", "geometric", "oracle")
+MATCHERS = ("learned", "oracle")
+
+
+def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
+    if name == "learned":
+        from declutter.perception.learned import LearnedSegmenter
+
+        return LearnedSegmenter(weights)
+    if name == "geometric":
+        from declutter.perception.geometric import GeometricSegmenter
+
+        return GeometricSegmenter()
+    if name == "oracle":
+        from declutter.perception.oracle import OracleSegmenter
+
+        return OracleSegmenter()
+    raise ValueError(f"unknown segmenter {name!r}; choose from {', '.join(SEGMENTERS)}")
+
+
+def make_matcher(name: str, weights: str | Path | None = None) -> Matcher:
+    if name == "learned":
+        from declutter.perception.matching.matcher import LearnedMatcher
+
+        return LearnedMatcher(weights)
+    if name == "oracle":
+        from declutter.perception.oracle import OracleMatcher
+
+        return OracleMatcher()
+    raise ValueError(f"unknown matcher {name!r}; choose from {', '.join(MATCHERS)}")

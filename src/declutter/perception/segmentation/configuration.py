@@ -1,0 +1,33 @@
+"""SegNet hyper-parameters: sized to train from scratch on 2 CPU cores."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+
+@dataclass(frozen=True)
+class SegNetConfig:
+    in_channels: int = 5  # RGB, height above the table, valid-depth flag
+    widths: tuple[int, ...] = (16, 32, 48, 64, 96)  # encoder levels; the first runs at input resolution
+    downsample: int = 2  # the network sees the 640x480 image at 1/downsample
+    offset_scale: float = 32.0  # offsets are predicted in units of this many (network) pixels
+    centre_sigma: float = 2.0  # of the Gaussian centre targets, network pixels
+    # Clustering
+    foreground_threshold: float = 0.5
+    centre_threshold: float = 0.15
+    nms_kernel: int = 7
+    min_pixels: int = 25  # at network resolution: smaller instances are dropped
+    max_instances: int = 40
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> SegNetConfig:
+        unknown = set(d) - set(cls.__dataclass_fields__)
+        if unknown:
+            raise ValueError(f"unknown SegNet config keys {sorted(unknown)}")
+        d = dict(d)
+        if "widths" in d:
+            d["widths"] = tuple(d["widths"])
+        return cls(**d)

@@ -1,0 +1,47 @@
+import numpy as np
+import pytest
+
+from declutter.perception.depth_noise import add_depth_noise
+from declutter.perception.inputs import ImageError, check_rgbd, downsample_rgbd
+from declutter.simulation.camera import CameraConfig, depth_to_points, look_at
+
+
+def test_bad_images_are_named():
+    rgb, depth = np.zeros((480, 640, 3), np.uint8), np.ones((480, 640), np.float32)
+    with pytest.raises(ImageError, match="rgb must be"):
+        check_rgbd(rgb[..., :2], depth)
+    with pytest.raises(ImageError, match="uint8"):
+        check_rgbd(rgb.astype(np.float32), depth)
+    with pytest.raises(ImageError, match="depth must be"):
+        check_rgbd(rgb, depth[:10])
+    with pytest.raises(ImageError, match="float"):
+        check_rgbd(rgb, depth.astype(np.uint16))
+    bad = depth.copy()
+    bad[0, :3] = [np.nan, 0.0, -1.0]
+    _, clean = check_rgbd(rgb, bad)
+    assert (clean[0, :3] == 0).all() and (clean[1] == 1).all()  # missing readings become 0
+
+
+def test_downsampled_intrinsics_back_project_the_same_points():
+    cam = CameraConfig()
+    ext = look_at(cam.position, cam.target, cam.up)
+    rng = np.random.default_rng(0)
+    depth = rng.uniform(0.6, 1.2, size=(480, 640)).astype(np.float32)
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    _, small, k = downsample_rgbd(rgb, depth, cam.intrinsics, 2)
+    full = depth_to_points(depth, cam.intrinsics, ext)[::2, ::2]
+    assert np.allclose(depth_to_points(small, k, ext), full, atol=1e-5)
+
+
+def test_depth_noise_is_seeded_and_drops_edges():
+    depth = np.full((120, 160), 0.9, np.float32)
+    depth[40:80, 40:80] = 0.8
+    a = add_depth_noise(depth, np.random.default_rng(3))
+    b = add_depth_noise(depth, np.random.default_rng(3))
+    assert np.array_equal(a, b)
+    assert (a[39:41, 40:80] == 0).mean() > 0.2  # the step edge loses readings
+    valid = a[5:30, 5:150] > 0
+    assert abs(float(a[5:30, 5:150][valid].mean()) - 0.9) < 0.003  # unbiased on flat ground
+    assert len(np.unique(a[valid.nonzero()[0] + 5, valid.nonzero()[1] + 5])) > 1  # quantised jitter
+    with pytest.raises(ValueError, match="depth must be"):
+        add_depth_noise(depth[None], np.random.default_rng(0))

@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+
+from declutter.perception.data import load_scene
+from declutter.perception.geometric import GeometricSegmenter
+from declutter.perception.learned import LearnedSegmenter
+from declutter.perception.metrics import pool_scores, segmentation_scores
+from declutter.perception.segmentation import SegNet, SegNetConfig
+from declutter.perception.segmentation.cluster import cluster_instances
+
+TINY = SegNetConfig(widths=(4, 8, 8))
+
+
+def test_geometric_segmenter_finds_separate_objects(scene_data):
+    r = load_scene(scene_data / "scene_00000.npz")  # sparse: 3-7 objects apart
+    pred = GeometricSegmenter().segment(r.start_rgb, r.start_depth, r.intrinsics, r.extrinsics)
+    pooled = pool_scores([segmentation_scores(pred, r.start_seg.astype(np.int32))])
+    assert pooled["object_f"] >= 0.8
+
+
+def test_segmenters_return_nothing_for_an_empty_table(scene_data):
+    r = load_scene(scene_data / "scene_00000.npz")
+    # A depth image of the bare table plane, from the same camera.
+    from declutter.simulation.camera import depth_to_points
+
+    pts = depth_to_points(np.ones_like(r.start_depth), r.intrinsics, r.extrinsics)
+    origin = r.extrinsics[:3, 3]
+    t = origin[2] / (origin[2] - pts[..., 2])
+    table = t.astype(np.float32)  # depth along the ray to z = 0 (depth_to_points scales linearly)
+    rgb = np.full(r.start_rgb.shape, 128, np.uint8)
+    for seg in (GeometricSegmenter(), LearnedSegmenter(SegNet(TINY))):
+        out = seg.segment(rgb, table, r.intrinsics, r.extrinsics)
+        assert out.shape == table.shape and out.dtype == np.int32
+        if isinstance(seg, GeometricSegmenter):
+            assert out.max() == -1
+
+
+def test_clustering_reads_instances_off_the_heads():
+    cfg = SegNetConfig(min_pixels=4)
+    h, w = 40, 60
+    fg = np.full((h, w), -10.0, np.float32)
+    centre = np.full((h, w), -10.0, np.float32)
+    offset = np.zeros((2, h, w), np.float32)
+    rr, cc = np.mgrid[0:h, 0:w]
+    for r0, c0 in ((10, 10), (25, 40)):
+        m = (abs(rr - r0) <= 4) & (abs(cc - c0) <= 4)
+        fg[m] = 10.0
+        centre[r0, c0] = 10.0
+        offset[0][m] = (r0 - rr[m]) / cfg.offset_scale
+        offset[1][m] = (c0 - cc[m]) / cfg.offset_scale
+    import torch
+
+    out = {
+        "foreground": torch.tensor(fg)[None],
+        "centre": torch.tensor(centre)[None],
+        "offset": torch.tensor(offset)[None],
+    }
+    labels = cluster_instances(out, cfg)
+    assert len(set(np.unique(labels)) - {-1}) == 2
+    assert labels[10, 10] != labels[25, 40] and labels[0, 0] == -1
+
+
+def test_missing_or_corrupted_weights_are_named(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        LearnedSegmenter(tmp_path)
+    SegNet(TINY).save_pretrained(tmp_path / "w")
+    LearnedSegmenter(tmp_path / "w")
+    (tmp_path / "w" / "model.safetensors").write_bytes(b"garbage")
+    with pytest.raises(ValueError, match="corrupted"):
+        LearnedSegmenter(tmp_path / "w")
+
+
+def test_shipped_weights_load():
+    seg = LearnedSegmenter()
+    assert isinstance(seg.model, SegNet)
