@@ -262,6 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--out", default=None, help="default: runs/<part>")
     tr.add_argument("--data", default="runs/perception/data", help="segmentation, matcher: `declutter data` folder")
     tr.add_argument("--iterations", type=int, default=None, help="segmentation, matcher: training iterations")
+    tr.add_argument("--threads", type=int, default=2, help="segmentation, matcher: torch CPU threads")
     tr.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
     tr.set_defaults(fn=cmd_train)
     es = sub.add_parser("eval-sequencing", help="paper Table 3: planning steps per sequencer")

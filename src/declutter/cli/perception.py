@@ -53,12 +53,16 @@ def cmd_train_perception(args) -> None:
     if args.part == "segmentation":
         from declutter.training.segmentation import SegTrainConfig, train_segmentation
 
-        cfg = SegTrainConfig(seed=args.seed, **({"iterations": args.iterations} if args.iterations else {}))
+        cfg = SegTrainConfig(
+            seed=args.seed, threads=args.threads, **({"iterations": args.iterations} if args.iterations else {})
+        )
         result = train_segmentation(Path(args.data), out, cfg, resume=not args.restart)
     else:
         from declutter.training.matching import MatchTrainConfig, train_matcher
 
-        cfg = MatchTrainConfig(seed=args.seed, **({"iterations": args.iterations} if args.iterations else {}))
+        cfg = MatchTrainConfig(
+            seed=args.seed, threads=args.threads, **({"iterations": args.iterations} if args.iterations else {})
+        )
         result = train_matcher(Path(args.data), out, cfg, resume=not args.restart)
     print(f"{args.part}: {result}; weights in {out / 'model'}")
 

@@ -38,6 +38,11 @@ class WorldConfig:
     table_half_extents: tuple[float, float, float] = (0.55, 0.75, 0.025)
     table_center: tuple[float, float] = (0.45, 0.05)
     max_speed: float = 5.0  # m/s: anything faster is a physics blow-up
+    # Rolling and spinning resistance of objects (m). PyBullet's default of 0 lets a plum or a
+    # tennis ball nudged by a finger roll on forever, off the workspace and out of reach; real
+    # fruit on a table stops within centimetres.
+    object_rolling_friction: float = 0.002
+    object_spinning_friction: float = 0.002
 
 
 class PhysicsBlowUp(RuntimeError):
@@ -101,7 +106,13 @@ class World:
             flags=pb.URDF_USE_INERTIA_FROM_FILE | pb.URDF_ENABLE_CACHED_GRAPHICS_SHAPES,
         )
         # Resting objects may sleep (woken by any contact): halves a step in a 20-object pile.
-        self.p.changeDynamics(body, -1, activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING)
+        self.p.changeDynamics(
+            body,
+            -1,
+            activationState=pb.ACTIVATION_STATE_ENABLE_SLEEPING,
+            rollingFriction=self.cfg.object_rolling_friction,
+            spinningFriction=self.cfg.object_spinning_friction,
+        )
         self.objects[body] = model
         return body
 

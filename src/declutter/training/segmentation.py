@@ -31,7 +31,7 @@ from declutter.training.checkpoint import load_checkpoint, load_optimizer, optim
 
 @dataclass(frozen=True)
 class SegTrainConfig:
-    iterations: int = 4000
+    iterations: int = 3000
     batch_size: int = 8
     crop: tuple[int, int] = (160, 192)  # at network resolution
     lr: float = 2e-3
