@@ -11,7 +11,10 @@ from declutter.cli.main import main
         (["eval-perception", "--segmenter", "magic"], "unknown segmenter"),
         (["eval-perception", "--setting", "nope"], "unknown setting"),
         (["eval", "--segmenter", "magic", "--episodes", "1"], "unknown segmenter"),
-        (["eval", "--segmenter", "learned", "--sequencer", "oracle", "--episodes", "1"], "oracle sequencer reads poses"),
+        (
+            ["eval", "--segmenter", "learned", "--sequencer", "oracle", "--episodes", "1"],
+            "oracle sequencer reads poses",
+        ),
         (["eval", "--segmenter", "geometric", "--matcher", "oracle", "--episodes", "1"], "oracle matcher needs"),
         (["train", "segmentation", "--data", "/no/such/data"], "no data folder"),
         (["train", "matcher", "--iterations", "0"], "--iterations must be >= 1"),

@@ -73,3 +73,29 @@ def test_missing_or_corrupted_weights_are_named(tmp_path):
 def test_shipped_weights_load():
     seg = LearnedSegmenter()
     assert isinstance(seg.model, SegNet)
+
+
+def test_zero_depth_gives_an_empty_segmentation(scene_data):
+    r = load_scene(scene_data / "scene_00000.npz")
+    zero = np.zeros_like(r.start_depth)
+    for seg in (GeometricSegmenter(), LearnedSegmenter(SegNet(TINY))):
+        assert seg.segment(r.start_rgb, zero, r.intrinsics, r.extrinsics).max() == -1
+
+
+def test_matcher_handles_empty_scenes_and_bad_weights(scene_data, tmp_path):
+    from declutter.agents.base import Observation
+    from declutter.perception.matching import MatchNet, MatchNetConfig
+    from declutter.perception.matching.matcher import LearnedMatcher
+
+    r = load_scene(scene_data / "scene_00000.npz")
+    matcher = LearnedMatcher(MatchNet(MatchNetConfig(widths=(4,), embedding=4)))
+    obs = Observation(r.start_rgb, r.start_depth, r.goal_rgb, r.goal_depth, r.intrinsics, r.extrinsics, False)
+    empty = np.full(r.start_depth.shape, -1, np.int32)
+    assert matcher.match(obs, empty, r.goal_seg.astype(np.int32)) == {}
+    cur = r.start_seg.astype(np.int32)
+    assert set(matcher.match(obs, cur, empty).values()) == {None}
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        LearnedMatcher(tmp_path)
+    SegNet(TINY).save_pretrained(tmp_path / "seg")
+    with pytest.raises(ValueError, match="not a MatchNet"):
+        LearnedMatcher(tmp_path / "seg")

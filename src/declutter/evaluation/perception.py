@@ -8,6 +8,8 @@ segmenter named runs on the same images; the learned matcher pairs its instances
 * matching accuracy: goal objects whose goal instance was paired with the current instance of
   the same object (or of another copy of the same model); a missed or merged object counts wrong;
 * target/non-target accuracy over the current objects (an object no instance covers is wrong);
+  copies of one model are interchangeable (the 8 test objects repeat in 16-20-object scenes, and
+  no image can tell which copy is the target), so labels are paired within each model;
 * planar rotation error of correctly matched targets, symmetry-aware, for non-symmetric
   objects and for all with a defined rotation;
 * milliseconds: segmentation per image, matching per image pair (goal descriptors included).
@@ -50,7 +52,21 @@ def _cover(pred: np.ndarray, true: np.ndarray) -> dict[int, int]:
     return out
 
 
-def score_matching(match, rotations, pred_c, pred_g, true_c, true_g, names, is_target, yaw_change, orders) -> dict:
+def copy_aware_correct(names: list[str], truth: list[bool], predicted: list[bool | None]) -> int:
+    """Objects classified right when copies of one model are interchangeable (the goal image
+    cannot tell them apart): per model, the best pairing of predicted with true labels.
+    ``predicted`` is None for an object no instance covers (always wrong)."""
+    right = 0
+    for name in set(names):
+        idx = [k for k, n in enumerate(names) if n == name]
+        t = sum(truth[k] for k in idx)
+        p_t = sum(predicted[k] is True for k in idx)
+        p_n = sum(predicted[k] is False for k in idx)
+        right += min(p_t, t) + min(p_n, len(idx) - t)
+    return right
+
+
+def score_matching(match, rotations, pred_c, pred_g, true_c, true_g, names, is_target, start_yaw, goal_yaw, orders):
     cover_c, cover_g = _cover(pred_c, true_c), _cover(pred_g, true_g)
     owner_c = {c: j for j, c in cover_c.items()}
     inverse = {g: c for c, g in match.items() if g is not None}
@@ -62,15 +78,15 @@ def score_matching(match, rotations, pred_c, pred_g, true_c, true_g, names, is_t
         jc = owner_c.get(c)
         if jc is None or names[jc] != names[j]:
             continue
-        right += 1
-        if jc == j and c in rotations and orders[j] != 0:
-            rot_errors.append((yaw_error_deg(rotations[c], yaw_change[j], int(orders[j])), int(orders[j])))
-    cls_right = cls_total = 0
-    for j in (int(j) for j in np.unique(true_c) if j >= 0):
-        cls_total += 1
-        c = cover_c.get(j)
-        cls_right += c is not None and (match.get(c) is not None) == bool(is_target[j])
-    return {"right": right, "total": total, "cls_right": cls_right, "cls_total": cls_total, "rot": rot_errors}
+        right += 1  # the same object, or another copy of the same model
+        if c in rotations and orders[j] != 0:
+            rot_errors.append(
+                (yaw_error_deg(rotations[c], goal_yaw[j] - start_yaw[jc], int(orders[j])), int(orders[j]))
+            )
+    present = [int(j) for j in np.unique(true_c) if j >= 0]
+    predicted = [(match.get(cover_c[j]) is not None) if j in cover_c else None for j in present]
+    cls_right = copy_aware_correct([names[j] for j in present], [bool(is_target[j]) for j in present], predicted)
+    return {"right": right, "total": total, "cls_right": cls_right, "cls_total": len(present), "rot": rot_errors}
 
 
 def eval_perception(
@@ -111,9 +127,8 @@ def eval_perception(
             obs = Observation(start.rgb, d_c, goal.rgb, d_g, start.intrinsics, start.extrinsics, holding=False)
             names = [m.name for m in ep.models]
             orders = [m.symmetry_order for m in ep.models]
-            yaw_change = [
-                ep.goal_poses[b].yaw - world.planar_pose(b).yaw if b in ep.goal_poses else math.nan for b in ep.bodies
-            ]
+            start_yaw = [world.planar_pose(b).yaw for b in ep.bodies]
+            goal_yaw = [ep.goal_poses[b].yaw if b in ep.goal_poses else math.nan for b in ep.bodies]
             for name, seg in parts.items():
                 a = acc[name]
                 t0 = time.perf_counter()
@@ -132,7 +147,17 @@ def eval_perception(
                 rotations = matcher.rotations(match)
                 a["m"].append(
                     score_matching(
-                        match, rotations, pred_c, pred_g, true_c, true_g, names, ep.is_target, yaw_change, orders
+                        match,
+                        rotations,
+                        pred_c,
+                        pred_g,
+                        true_c,
+                        true_g,
+                        names,
+                        ep.is_target,
+                        start_yaw,
+                        goal_yaw,
+                        orders,
                     )
                 )
     finally:

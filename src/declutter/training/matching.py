@@ -23,10 +23,12 @@ from scipy.optimize import linear_sum_assignment
 from torch.nn import functional as F
 from tqdm import tqdm
 
+from declutter.evaluation.perception import copy_aware_correct
 from declutter.perception.data import load_scene, scene_files
 from declutter.perception.matching import MatchNet, MatchNetConfig
 from declutter.perception.matching.crops import object_crop, rotate_crop, top_down
 from declutter.training.checkpoint import load_checkpoint, load_optimizer, optimizer_tensors, save_checkpoint
+from declutter.training.curves import plot_log
 
 
 @dataclass(frozen=True)
@@ -118,7 +120,8 @@ def contrastive_loss(model: MatchNet, scenes: list[_Scene], rng: np.random.Gener
 @torch.no_grad()
 def matching_accuracy(model: MatchNet, scenes: list[_Scene]) -> dict:
     """Hungarian matching of goal to start crops (ground-truth masks): fraction of goal objects
-    given the right partner (or another copy of the same model), and target/non-target accuracy."""
+    given the right partner (or another copy of the same model), and target/non-target accuracy
+    (copies interchangeable)."""
     model.eval()
     right = total = cls_right = cls_total = 0
     for s in scenes:
@@ -136,7 +139,7 @@ def matching_accuracy(model: MatchNet, scenes: list[_Scene]) -> dict:
         is_target[s.goal_of] = True
         pred = np.zeros(len(s.start), dtype=bool)
         pred[list(picked.values())] = True
-        cls_right += int((pred == is_target).sum())
+        cls_right += copy_aware_correct(s.names, is_target.tolist(), pred.tolist())
         cls_total += len(s.start)
     model.train()
     return {"matching_accuracy": right / max(1, total), "classification_accuracy": cls_right / max(1, cls_total)}
@@ -212,5 +215,6 @@ def train_matcher(
         return scores
     model.eval()
     model.save_pretrained(out / "model", extra={"train": asdict(tc), "val": scores, "data": str(data)})
+    plot_log(log_path, out / "curves.png", "MatchNet training")
     (out / "metrics.json").write_text(json.dumps(scores, indent=2) + "\n")
     return scores

@@ -27,6 +27,7 @@ from declutter.perception.metrics import pool_scores, segmentation_scores
 from declutter.perception.segmentation import SegNet, SegNetConfig
 from declutter.perception.segmentation.cluster import cluster_instances
 from declutter.training.checkpoint import load_checkpoint, load_optimizer, optimizer_tensors, save_checkpoint
+from declutter.training.curves import plot_log
 
 
 @dataclass(frozen=True)
@@ -243,5 +244,6 @@ def train_segmentation(
         return val
     model.eval()
     model.save_pretrained(out / "model", extra={"train": asdict(tc), "val": val, "data": str(data)})
+    plot_log(log_path, out / "curves.png", "SegNet training")
     (out / "metrics.json").write_text(json.dumps(val, indent=2) + "\n")
     return val
