@@ -111,10 +111,14 @@ def project_heightmap(
     extrinsics: np.ndarray,
     workspace: WorkspaceConfig,
     fill_holes: int = 3,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Colour (H, W, 3) uint8 and height above the table (H, W) float32 maps."""
+    labels: np.ndarray | None = None,
+):
+    """Colour (H, W, 3) uint8 and height above the table (H, W) float32 maps; with ``labels``
+    (per-pixel instance ids) also their label map, from the same single projection."""
     if depth.ndim != 2 or rgb.shape[:2] != depth.shape:
         raise ValueError(f"rgb {rgb.shape} and depth {depth.shape} do not form one RGB-D image")
+    if labels is not None and labels.shape != depth.shape:
+        raise ValueError(f"labels {labels.shape} and depth {depth.shape} differ in shape")
     rows, cols, z, index = _project(depth, intrinsics, extrinsics, workspace)
     colors = rgb.reshape(-1, 3)[index]
     n_rows, n_cols = workspace.shape
@@ -122,6 +126,13 @@ def project_heightmap(
     color = np.zeros((n_rows, n_cols, 3), dtype=np.uint8)
     height[rows, cols] = z
     color[rows, cols] = colors
-    _fill_from_highest_neighbour(height, [color], fill_holes)
-    height = np.nan_to_num(height, nan=0.0)
-    return color, np.clip(height, 0.0, None).astype(np.float32)
+    layers = [color]
+    if labels is not None:
+        label_map = np.full((n_rows, n_cols), -1, dtype=np.int32)
+        label_map[rows, cols] = labels.reshape(-1)[index]
+        layers.append(label_map)
+    _fill_from_highest_neighbour(height, layers, fill_holes)
+    height = np.clip(np.nan_to_num(height, nan=0.0), 0.0, None).astype(np.float32)
+    if labels is not None:
+        return color, height, label_map
+    return color, height

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, project_label_map
+from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
 
 
 @dataclass
@@ -30,8 +30,7 @@ class TopDownScene:
 
 def top_down(rgb, depth, labels, intrinsics, extrinsics, ws: WorkspaceConfig | None = None) -> TopDownScene:
     ws = ws or WorkspaceConfig()
-    colour, height = project_heightmap(rgb, depth, intrinsics, extrinsics, ws)
-    return TopDownScene(colour, height, project_label_map(labels, depth, intrinsics, extrinsics, ws))
+    return TopDownScene(*project_heightmap(rgb, depth, intrinsics, extrinsics, ws, labels=labels))
 
 
 def object_crop(scene: TopDownScene, i: int, size: int, stride: int) -> np.ndarray:

@@ -1,10 +1,17 @@
 """The learned matcher: MatchNet descriptors of both scenes' objects, one-to-one by the
 Hungarian method. Every goal object is in the current scene, so each goal instance takes
 its best current partner (unless the similarity is below ``min_similarity``); current
-instances left over are the non-targets."""
+instances left over are the non-targets.
+
+The descriptor's few best candidates for each goal instance are checked by template matching
+(the object turned onto the goal instance, colour and height compared): that score is added to
+theirs. Descriptors learned from 15 training objects confuse thin unseen objects (a spoon and a
+screwdriver); the shapes, compared directly, do not.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,10 +27,19 @@ from declutter.perception.matching.rotation import estimate_rotation
 MATCHNET_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "matchnet"
 
 
+@dataclass(frozen=True)
+class MatcherConfig:
+    top_k: int = 3  # candidates per goal instance checked by template matching
+    template_weight: float = 1.0
+    template_points: int = 250
+    template_step_deg: int = 10
+
+
 class LearnedMatcher(Matcher):
     name = "learned"
 
-    def __init__(self, weights: str | Path | MatchNet | None = None):
+    def __init__(self, weights: str | Path | MatchNet | None = None, config: MatcherConfig | None = None):
+        self.cfg = config or MatcherConfig()
         self.model = weights if isinstance(weights, MatchNet) else MatchNet.from_pretrained(weights or MATCHNET_WEIGHTS)
         self.model.eval()
         self._goal: tuple = (None, None, None)
@@ -56,6 +72,14 @@ class LearnedMatcher(Matcher):
         c_ids, c_desc = self.describe(cur)
         out: dict[int, int | None] = {int(i): None for i in np.unique(current) if i >= 0}
         similarity = g_desc @ c_desc.T
+        c = self.cfg
+        if c.top_k and c.template_weight:
+            for r in range(len(g_ids)):
+                for k in np.argsort(-similarity[r])[: c.top_k]:
+                    _, score = estimate_rotation(
+                        cur, c_ids[k], goal_scene, g_ids[r], c.template_points, c.template_step_deg
+                    )
+                    similarity[r, k] += c.template_weight * score
         if len(g_ids) and len(c_ids):
             rows, cols = linear_sum_assignment(-similarity)
             for r, k in zip(rows, cols):

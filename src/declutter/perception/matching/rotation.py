@@ -32,9 +32,12 @@ def _score(angles, pts, feats, goal: TopDownScene, g: int, centre) -> np.ndarray
 
 
 def estimate_rotation(
-    current: TopDownScene, i: int, goal: TopDownScene, g: int, max_points: int = 600
+    current: TopDownScene, i: int, goal: TopDownScene, g: int, max_points: int = 600, coarse_deg: int = 5
 ) -> tuple[float, float]:
-    """(yaw change in radians, in (-pi, pi]; score in [0, 1]) of current instance ``i`` to goal ``g``."""
+    """(yaw change in radians, in (-pi, pi]; score in [0, 1]) of current instance ``i`` to goal ``g``.
+
+    The score (overlap of the turned object with the goal instance, weighted by colour and
+    height agreement) also tells whether the two are the same object at all."""
     cells = np.argwhere(current.labels == i)
     goal_cells = np.argwhere(goal.labels == g)
     if len(cells) == 0 or len(goal_cells) == 0:
@@ -44,10 +47,10 @@ def estimate_rotation(
     feats = _features(current, cells)
     pts = cells - current.centroid(i)
     centre = goal_cells.mean(axis=0)
-    coarse = np.radians(np.arange(0, 360, 5))
+    coarse = np.radians(np.arange(0, 360, coarse_deg))
     score = _score(coarse, pts, feats, goal, g, centre)
     best = coarse[int(np.argmax(score))]
-    fine = best + np.radians(np.arange(-5, 6, 1))
+    fine = best + np.radians(np.arange(-coarse_deg, coarse_deg + 1, 1))
     fscore = _score(fine, pts, feats, goal, g, centre)
     k = int(np.argmax(fscore))
     yaw = float(np.angle(np.exp(1j * fine[k])))
