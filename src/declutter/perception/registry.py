@@ -6,15 +6,15 @@ from pathlib import Path
 
 from declutter.perception.base import Matcher, Segmenter
 
-SEGMENTERS = ("learned", "geometric", "oracle")
+SEGMENTERS = ("learned", "learned-raw", "geometric", "oracle")  # learned-raw: without the merge step
 MATCHERS = ("learned", "oracle")
 
 
 def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
-    if name == "learned":
+    if name in ("learned", "learned-raw"):
         from declutter.perception.learned import LearnedSegmenter
 
-        return LearnedSegmenter(weights)
+        return LearnedSegmenter(weights, merge=name == "learned")
     if name == "geometric":
         from declutter.perception.geometric import GeometricSegmenter
 
