@@ -99,3 +99,42 @@ def test_matcher_handles_empty_scenes_and_bad_weights(scene_data, tmp_path):
     SegNet(TINY).save_pretrained(tmp_path / "seg")
     with pytest.raises(ValueError, match="not a MatchNet"):
         LearnedMatcher(tmp_path / "seg")
+
+
+def test_boundary_clustering_keeps_long_objects_whole_and_cuts_at_boundaries():
+    import torch
+
+    cfg = SegNetConfig(boundary_head=True, instances="boundaries", min_pixels=4)
+    h, w = 30, 60
+    fg = np.full((h, w), -10.0, np.float32)
+    fg[5:10, 2:58] = 10.0  # one long thin object
+    fg[15:25, 10:40] = 10.0  # two objects touching at column 25
+    boundary = np.full((h, w), -10.0, np.float32)
+    boundary[15:25, 24:26] = 10.0
+    zeros = torch.zeros((1, h, w))
+    out = {
+        "foreground": torch.tensor(fg)[None],
+        "centre": zeros,
+        "offset": torch.zeros((1, 2, h, w)),
+        "boundary": torch.tensor(boundary)[None],
+    }
+    labels = cluster_instances(out, cfg)
+    assert len(set(np.unique(labels)) - {-1}) == 3
+    assert len(np.unique(labels[5:10, 2:58])) == 1
+    assert labels[20, 15] != labels[20, 35] and (labels[15:25, 24:26] >= 0).all()
+
+
+def test_a_grown_head_starts_from_the_trained_rows(tmp_path):
+    from declutter.training.segmentation import _init_from
+
+    old = SegNet(TINY)
+    old.save_pretrained(tmp_path / "old")
+    new = SegNet(SegNetConfig(widths=(4, 8, 8), boundary_head=True))
+    _init_from(new, tmp_path / "old")
+    assert torch_equal(new.head.weight[:4], old.head.weight) and torch_equal(new.enc[0][0].weight, old.enc[0][0].weight)
+
+
+def torch_equal(a, b) -> bool:
+    import torch
+
+    return bool(torch.equal(a.detach(), b.detach()))

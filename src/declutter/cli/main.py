@@ -263,6 +263,8 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--data", default="runs/perception/data", help="segmentation, matcher: `declutter data` folder")
     tr.add_argument("--iterations", type=int, default=None, help="segmentation, matcher: training iterations")
     tr.add_argument("--threads", type=int, default=2, help="segmentation, matcher: torch CPU threads")
+    tr.add_argument("--init-from", default=None, help="segmentation: start from these SegNet weights")
+    tr.add_argument("--boundary-head", action="store_true", help="segmentation: add the object-boundary head")
     tr.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
     tr.set_defaults(fn=cmd_train)
     es = sub.add_parser("eval-sequencing", help="paper Table 3: planning steps per sequencer")

@@ -51,12 +51,13 @@ def cmd_train_perception(args) -> None:
         raise CliError(f"--iterations must be >= 1, got {args.iterations}")
     out = _writable_dir(args.out or f"runs/{args.part}")
     if args.part == "segmentation":
+        from declutter.perception.segmentation import SegNetConfig
         from declutter.training.segmentation import SegTrainConfig, train_segmentation
 
-        cfg = SegTrainConfig(
-            seed=args.seed, threads=args.threads, **({"iterations": args.iterations} if args.iterations else {})
-        )
-        result = train_segmentation(Path(args.data), out, cfg, resume=not args.restart)
+        extra = {"iterations": args.iterations} if args.iterations else {}
+        cfg = SegTrainConfig(seed=args.seed, threads=args.threads, init_from=args.init_from, **extra)
+        model_cfg = SegNetConfig(boundary_head=True, instances="boundaries") if args.boundary_head else None
+        result = train_segmentation(Path(args.data), out, cfg, model_cfg, resume=not args.restart)
     else:
         from declutter.training.matching import MatchTrainConfig, train_matcher
 

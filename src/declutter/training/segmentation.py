@@ -39,6 +39,8 @@ class SegTrainConfig:
     weight_decay: float = 1e-5
     centre_weight: float = 4.0
     offset_weight: float = 1.0
+    boundary_weight: float = 1.0
+    init_from: str | None = None  # start from these SegNet weights (heads that do not fit start fresh)
     noise: bool = True
     checkpoint_every: int = 100
     validate_every: int = 500
@@ -60,8 +62,14 @@ class _Image:
 def make_targets(seg: np.ndarray, cfg: SegNetConfig) -> np.ndarray:
     """Training targets of one label map at network resolution."""
     h, w = seg.shape
-    out = np.zeros((4, h, w), dtype=np.float32)
+    out = np.zeros((5, h, w), dtype=np.float32)
     out[0] = seg >= 0
+    # Boundary: an object pixel with a pixel of another object within one pixel.
+    padded = np.pad(seg, 1, constant_values=-1)
+    for dr in (0, 1, 2):
+        for dc in (0, 1, 2):
+            nb = padded[dr : dr + h, dc : dc + w]
+            out[4] = np.maximum(out[4], (seg >= 0) & (nb >= 0) & (nb != seg))
     rr, cc = np.mgrid[0:h, 0:w].astype(np.float32)
     for i in np.unique(seg):
         if i < 0:
@@ -136,7 +144,14 @@ def segnet_loss(out: dict, y: torch.Tensor, tc: SegTrainConfig) -> tuple[torch.T
     m = fg_t[:, None].expand_as(off_t)
     off_loss = (F.smooth_l1_loss(out["offset"], off_t, reduction="none", beta=0.05) * m).sum() / m.sum().clamp(min=1)
     total = fg_loss + tc.centre_weight * centre_loss + tc.offset_weight * off_loss
-    return total, {"fg": fg_loss.item(), "centre": centre_loss.item(), "offset": off_loss.item()}
+    parts = {"fg": fg_loss.item(), "centre": centre_loss.item(), "offset": off_loss.item()}
+    if "boundary" in out:
+        b_t = y[:, 4]
+        wb = 1.0 + 9.0 * b_t  # boundaries are a thin minority
+        b_loss = (F.binary_cross_entropy_with_logits(out["boundary"], b_t, reduction="none") * wb).mean()
+        total = total + tc.boundary_weight * b_loss
+        parts["boundary"] = b_loss.item()
+    return total, parts
 
 
 @torch.no_grad()
@@ -154,6 +169,18 @@ def validate(model: SegNet, images: list[_Image], noise: bool, seed: int = 0) ->
     model.train()
     pooled = pool_scores(scores)
     return {k: pooled[k] for k in ("object_f", "overlap_f", "boundary_f")}
+
+
+def _init_from(model: SegNet, folder: str) -> None:
+    """Copy every weight of a trained SegNet that fits; a grown head keeps its old rows."""
+    state, meta = load_checkpoint(folder)
+    own = model.state_dict()
+    for k, v in state.items():
+        if k in own and own[k].shape == v.shape:
+            own[k] = v
+        elif k in own and own[k].shape[1:] == v.shape[1:] and own[k].shape[0] > v.shape[0]:
+            own[k][: v.shape[0]] = v
+    model.load_state_dict(own)
 
 
 def train_segmentation(
@@ -180,6 +207,8 @@ def train_segmentation(
         mc = SegNetConfig.from_dict(meta["config"])
         start = int(meta["iteration"])
     model = SegNet(mc)
+    if meta is None and tc.init_from:
+        _init_from(model, tc.init_from)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     if meta is not None:
         model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
@@ -189,7 +218,9 @@ def train_segmentation(
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "log.csv"
     if start == 0 or not log_path.exists():
-        log_path.write_text("iteration,loss,fg,centre,offset,val_object_f,val_overlap_f,val_boundary_f,seconds\n")
+        log_path.write_text(
+            "iteration,loss,fg,centre,offset,boundary,val_object_f,val_overlap_f,val_boundary_f,seconds\n"
+        )
     last = tc.iterations if stop_after is None else min(tc.iterations, start + stop_after)
     model.train()
     val: dict = meta.get("val", {}) if meta else {}
@@ -208,7 +239,7 @@ def train_segmentation(
         row = None
         if done % tc.validate_every == 0 or done == tc.iterations:
             val = validate(model, val_images, tc.noise) if val_images else {}
-            row = [done, loss.item(), parts["fg"], parts["centre"], parts["offset"]]
+            row = [done, loss.item(), parts["fg"], parts["centre"], parts["offset"], parts.get("boundary", "")]
             row += [val.get("object_f"), val.get("overlap_f"), val.get("boundary_f"), round(time.time() - t0, 1)]
         elif done % 20 == 0:
             row = [
@@ -217,6 +248,7 @@ def train_segmentation(
                 parts["fg"],
                 parts["centre"],
                 parts["offset"],
+                parts.get("boundary", ""),
                 "",
                 "",
                 "",

@@ -11,6 +11,8 @@ from declutter.perception.segmentation.configuration import SegNetConfig
 
 def cluster_instances(out: dict[str, torch.Tensor], cfg: SegNetConfig) -> np.ndarray:
     """(h, w) int32 instance ids at network resolution, -1 for background; one image."""
+    if cfg.instances == "boundaries":
+        return boundary_components(out, cfg)
     fg = torch.sigmoid(out["foreground"][0]) > cfg.foreground_threshold
     centre = torch.sigmoid(out["centre"][0])
     h, w = centre.shape
@@ -44,3 +46,30 @@ def upsample_labels(labels: np.ndarray, foreground_logit: torch.Tensor, factor: 
     fg = F.interpolate(foreground_logit[None], scale_factor=factor, mode="bilinear", align_corners=False)[0, 0]
     full[(torch.sigmoid(fg) <= threshold).numpy()] = -1
     return full
+
+
+def boundary_components(out: dict[str, torch.Tensor], cfg: SegNetConfig) -> np.ndarray:
+    """Instances as connected pieces of foreground once the predicted object-object boundaries
+    are cut out; the cut pixels join the nearest piece. No long-range votes, so long thin
+    objects stay whole."""
+    from scipy import ndimage
+
+    fg = (torch.sigmoid(out["foreground"][0]) > cfg.foreground_threshold).numpy()
+    cut = (torch.sigmoid(out["boundary"][0]) > cfg.boundary_threshold).numpy()
+    labels = np.full(fg.shape, -1, dtype=np.int32)
+    pieces, n = ndimage.label(fg & ~cut)
+    if n == 0:
+        return labels
+    sizes = ndimage.sum_labels(np.ones_like(pieces), pieces, index=np.arange(1, n + 1))
+    keep = np.zeros(n + 1, dtype=bool)
+    keep[1:] = sizes >= cfg.min_pixels
+    pieces = np.where(keep[pieces], pieces, 0)
+    if not pieces.any():
+        return labels
+    _, (ri, ci) = ndimage.distance_transform_edt(pieces == 0, return_indices=True)
+    grown = pieces[ri, ci]
+    kept = np.unique(grown[fg])
+    remap = np.full(n + 1, -1, dtype=np.int32)
+    remap[kept] = np.arange(len(kept))
+    labels[fg] = remap[grown[fg]]
+    return labels

@@ -12,6 +12,9 @@ class SegNetConfig:
     downsample: int = 2  # the network sees the 640x480 image at 1/downsample
     offset_scale: float = 32.0  # offsets are predicted in units of this many (network) pixels
     centre_sigma: float = 2.0  # of the Gaussian centre targets, network pixels
+    boundary_head: bool = False  # a fifth output: is this pixel on a boundary between two objects?
+    instances: str = "centres"  # "centres": centre peaks + offset votes; "boundaries": components
+    boundary_threshold: float = 0.5
     # Clustering
     foreground_threshold: float = 0.5
     centre_threshold: float = 0.15

@@ -1,8 +1,9 @@
-"""SegNet: a compact U-Net over RGB + height with three heads.
+"""SegNet: a compact U-Net over RGB + height with three (or four) heads.
 
 * foreground logit: is this pixel an object (not table, bin or robot)?
 * centre heatmap: a Gaussian at every instance's mask centroid;
-* offset: the vector from the pixel to its instance's centroid.
+* offset: the vector from the pixel to its instance's centroid;
+* boundary (optional): the pixel lies where two objects meet.
 
 Instances are read off by :func:`declutter.perception.segmentation.cluster.cluster_instances`.
 """
@@ -44,7 +45,8 @@ class SegNet(nn.Module):
             + [_block(w[i + 1] + w[i], w[i], convs=1) for i in range(1, len(w) - 1)]
         )
         self.refine = _block(w[0], w[0], convs=1)
-        self.head = nn.Conv2d(w[0], 4, 1)  # foreground, centre, offset (dy, dx)
+        # foreground, centre, offset (dy, dx)[, boundary]
+        self.head = nn.Conv2d(w[0], 5 if c.boundary_head else 4, 1)
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         skips = []
@@ -56,7 +58,10 @@ class SegNet(nn.Module):
             x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             x = self.dec[i](torch.cat([x, skip], dim=1))
         out = self.head(self.refine(x))
-        return {"foreground": out[:, 0], "centre": out[:, 1], "offset": out[:, 2:4]}
+        heads = {"foreground": out[:, 0], "centre": out[:, 1], "offset": out[:, 2:4]}
+        if self.config.boundary_head:
+            heads["boundary"] = out[:, 4]
+        return heads
 
     def save_pretrained(self, folder: str | Path, extra: dict | None = None) -> None:
         from declutter.training.checkpoint import save_checkpoint
