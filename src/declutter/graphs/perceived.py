@@ -59,14 +59,24 @@ class PerceivedScene:
         return SceneGraphBuilder(inst, {g: g for g in inst.ids}, cfg).graph()
 
 
-def perceive(obs: Observation, segmenter: Segmenter, matcher: Matcher, ws: WorkspaceConfig) -> PerceivedScene:
+def perceive(
+    obs: Observation, segmenter: Segmenter, matcher: Matcher, ws: WorkspaceConfig, cache: dict | None = None
+) -> PerceivedScene:
+    """``cache`` (a dict the caller keeps for the episode) saves re-projecting the goal image,
+    which never changes, at every decision."""
     if obs.rgb is None or obs.depth is None:
         raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
     seg = segmenter.segment_current(obs)
     goal_seg = segmenter.segment_goal(obs)
     match = matcher.match(obs, seg, goal_seg)
     current = project_label_map(seg, obs.depth, obs.intrinsics, obs.extrinsics, ws)
-    goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
+    key = (hash(goal_seg.tobytes()), hash(obs.goal_depth.tobytes()))
+    if cache is not None and cache.get("key") == key:
+        goal = cache["goal"]
+    else:
+        goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
+        if cache is not None:
+            cache.update(key=key, goal=goal)
     done = set()
     for i, g in match.items():
         if g is None:

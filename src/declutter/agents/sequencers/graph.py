@@ -74,14 +74,16 @@ class GraphSequencer(Sequencer):
         self.last: dict = {}
         self._goal_cache: tuple = (None, None)
         self.last_image_labels: np.ndarray | None = None  # the current image's segmentation, last decision
+        self._perceive_cache: dict = {}
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
         self.matcher.reset(ground_truth)
         self.rng = np.random.default_rng(self.cfg.seed)  # every episode draws the same stream
+        self._perceive_cache: dict = {}
 
     def order(self, obs: Observation) -> list[int]:
-        scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace)
+        scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache)
         self.last_image_labels = scene.image_labels
         return self.rank(scene)
 
