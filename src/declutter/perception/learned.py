@@ -11,22 +11,15 @@ from declutter.perception.base import ImageSegmenter
 from declutter.perception.inputs import downsample_rgbd, network_input
 from declutter.perception.segmentation import SegNet
 from declutter.perception.segmentation.cluster import cluster_instances, upsample_labels
-from declutter.perception.segmentation.merge import merge_smooth_neighbours
 
 SEGNET_WEIGHTS = Path(__file__).resolve().parents[1] / "assets" / "weights" / "segnet"
 
 
 class LearnedSegmenter(ImageSegmenter):
-    """SegNet instances; with ``merge`` (the default) touching instances that one smooth
-    surface joins are merged (``segmentation/merge.py``); ``merge=False`` is the ablation."""
-
     name = "learned"
 
-    def __init__(self, weights: str | Path | SegNet | None = None, workspace_bounds=None, merge: bool = True):
+    def __init__(self, weights: str | Path | SegNet | None = None, workspace_bounds=None):
         super().__init__(workspace_bounds)
-        self.merge = merge
-        if not merge:
-            self.name = "learned-raw"
         self.model = weights if isinstance(weights, SegNet) else SegNet.from_pretrained(weights or SEGNET_WEIGHTS)
         self.model.eval()
 
@@ -37,6 +30,4 @@ class LearnedSegmenter(ImageSegmenter):
         x = torch.from_numpy(network_input(rgb_s, depth_s, k_s, extrinsics))[None]
         out = self.model(x)
         labels = cluster_instances(out, cfg)
-        if self.merge:
-            labels = merge_smooth_neighbours(labels, depth_s, k_s, extrinsics)
         return upsample_labels(labels, out["foreground"], cfg.downsample, cfg.foreground_threshold)

@@ -6,15 +6,15 @@ from pathlib import Path
 
 from declutter.perception.base import Matcher, Segmenter
 
-SEGMENTERS = ("learned", "learned-raw", "geometric", "oracle")  # learned-raw: without the merge step
+SEGMENTERS = ("learned", "geometric", "oracle")
 MATCHERS = ("learned", "oracle")
 
 
 def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
-    if name in ("learned", "learned-raw"):
+    if name == "learned":
         from declutter.perception.learned import LearnedSegmenter
 
-        return LearnedSegmenter(weights, merge=name == "learned")
+        return LearnedSegmenter(weights)
     if name == "geometric":
         from declutter.perception.geometric import GeometricSegmenter
 
