@@ -8,7 +8,7 @@ from declutter.cli.main import main
     [
         (["eval", "--sequencer", "psychic", "--episodes", "1"], "unknown sequencer"),
         (["graph", "--setting", "nope"], "unknown setting"),
-        (["train", "segmentation"], "unknown part"),
+        (["train", "grasping"], "unknown part"),
         (["train", "sequencer", "--scenes", "0"], "must be >= 1"),
         (["bench-ged", "--pairs", "/no/such/pairs.jsonl"], "no pairs file"),
         (["bench-sequencer", "--sequencers", "oracle"], "reads poses"),
