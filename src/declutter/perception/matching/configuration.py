@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+
+from declutter.policies.pretrained import JsonConfig
 
 
 @dataclass(frozen=True)
-class MatchNetConfig:
+class MatchNetConfig(JsonConfig):
     crop_cells: int = 128  # heightmap cells (2 mm) around the object centroid: 25.6 cm
     crop_stride: int = 2  # the network sees the crop at 4 mm per pixel (64 x 64)
     widths: tuple[int, ...] = (32, 48, 64, 96)
@@ -17,16 +19,3 @@ class MatchNetConfig:
     @property
     def in_channels(self) -> int:
         return 5  # RGB, height, mask
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> MatchNetConfig:
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown MatchNet config keys {sorted(unknown)}")
-        d = dict(d)
-        if "widths" in d:
-            d["widths"] = tuple(d["widths"])
-        return cls(**d)

@@ -8,16 +8,18 @@ random extra turns.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import torch
 from torch import nn
 from torch.nn import functional as F
 
 from declutter.perception.matching.configuration import MatchNetConfig
+from declutter.policies.pretrained import Pretrained
 
 
-class MatchNet(nn.Module):
+class MatchNet(Pretrained, nn.Module):
+    model_type = "matchnet"
+    config_class = MatchNetConfig
+
     def __init__(self, config: MatchNetConfig | None = None):
         super().__init__()
         self.config = c = config or MatchNetConfig()
@@ -37,26 +39,3 @@ class MatchNet(nn.Module):
         height = (crops[:, 3].sum(dim=(1, 2)) / mask.sum(dim=(1, 2)).clamp(min=1.0))[:, None]
         z = torch.cat([f.mean(dim=(2, 3)), f.amax(dim=(2, 3)), area, height], dim=1)
         return F.normalize(self.head(z), dim=1)
-
-    def save_pretrained(self, folder: str | Path, extra: dict | None = None) -> None:
-        from declutter.training.checkpoint import save_checkpoint
-
-        save_checkpoint(
-            folder, self.state_dict(), {"model": "matchnet", "config": self.config.to_dict(), **(extra or {})}
-        )
-
-    @classmethod
-    def from_pretrained(cls, folder: str | Path) -> MatchNet:
-        from declutter.training.checkpoint import load_checkpoint
-
-        state, meta = load_checkpoint(folder)
-        if meta.get("model") != "matchnet":
-            raise ValueError(f"{folder} holds a {meta.get('model')!r} checkpoint, not a MatchNet")
-        model = cls(MatchNetConfig.from_dict(meta["config"]))
-        try:
-            model.load_state_dict(state)
-        except RuntimeError as exc:
-            raise ValueError(
-                f"{folder}: weights do not fit the MatchNet architecture in its config.json: {exc}"
-            ) from exc
-        return model.eval()

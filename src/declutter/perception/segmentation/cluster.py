@@ -1,4 +1,5 @@
-"""From SegNet's heads to an instance label map: centre peaks, then offset voting."""
+"""From SegNet's heads to an instance label map: centre peaks and offset votes, or the pieces
+between predicted object boundaries."""
 
 from __future__ import annotations
 

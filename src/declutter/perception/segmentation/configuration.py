@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+
+from declutter.policies.pretrained import JsonConfig
 
 
 @dataclass(frozen=True)
-class SegNetConfig:
+class SegNetConfig(JsonConfig):
     in_channels: int = 5  # RGB, height above the table, valid-depth flag
     widths: tuple[int, ...] = (16, 32, 48, 64, 96)  # encoder levels; the first runs at input resolution
     downsample: int = 2  # the network sees the 640x480 image at 1/downsample
@@ -21,16 +23,3 @@ class SegNetConfig:
     nms_kernel: int = 7
     min_pixels: int = 25  # at network resolution: smaller instances are dropped
     max_instances: int = 40
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> SegNetConfig:
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown SegNet config keys {sorted(unknown)}")
-        d = dict(d)
-        if "widths" in d:
-            d["widths"] = tuple(d["widths"])
-        return cls(**d)

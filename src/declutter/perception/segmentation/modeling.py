@@ -10,13 +10,12 @@ Instances are read off by :func:`declutter.perception.segmentation.cluster.clust
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import torch
 from torch import nn
 from torch.nn import functional as F
 
 from declutter.perception.segmentation.configuration import SegNetConfig
+from declutter.policies.pretrained import Pretrained
 
 
 def _conv(c_in: int, c_out: int, k: int = 3) -> list[nn.Module]:
@@ -30,7 +29,10 @@ def _block(c_in: int, c_out: int, convs: int = 2, k: int = 3) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-class SegNet(nn.Module):
+class SegNet(Pretrained, nn.Module):
+    model_type = "segnet"
+    config_class = SegNetConfig
+
     def __init__(self, config: SegNetConfig | None = None):
         super().__init__()
         self.config = c = config or SegNetConfig()
@@ -62,23 +64,3 @@ class SegNet(nn.Module):
         if self.config.boundary_head:
             heads["boundary"] = out[:, 4]
         return heads
-
-    def save_pretrained(self, folder: str | Path, extra: dict | None = None) -> None:
-        from declutter.training.checkpoint import save_checkpoint
-
-        meta = {"model": "segnet", "config": self.config.to_dict(), **(extra or {})}
-        save_checkpoint(folder, self.state_dict(), meta)
-
-    @classmethod
-    def from_pretrained(cls, folder: str | Path) -> SegNet:
-        from declutter.training.checkpoint import load_checkpoint
-
-        state, meta = load_checkpoint(folder)
-        if meta.get("model") != "segnet":
-            raise ValueError(f"{folder} holds a {meta.get('model')!r} checkpoint, not a SegNet")
-        model = cls(SegNetConfig.from_dict(meta["config"]))
-        try:
-            model.load_state_dict(state)
-        except RuntimeError as exc:
-            raise ValueError(f"{folder}: weights do not fit the SegNet architecture in its config.json: {exc}") from exc
-        return model.eval()

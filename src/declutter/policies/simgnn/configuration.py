@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
+
+from declutter.policies.pretrained import JsonConfig
 
 
 @dataclass(frozen=True)
-class SimGNNConfig:
+class SimGNNConfig(JsonConfig):
     max_identities: int = 24  # distinct goal objects a graph pair may name (one-hot slots)
     gcn_dims: tuple[int, ...] = (64, 64, 32)
     tensor_neurons: int = 16  # neural tensor network slices
@@ -22,17 +24,3 @@ class SimGNNConfig:
     @property
     def graph_feature_dim(self) -> int:
         return 5 if self.graph_features else 0
-
-    def to_dict(self) -> dict:
-        return asdict(self)
-
-    @classmethod
-    def from_dict(cls, d: dict) -> SimGNNConfig:
-        known = set(cls.__dataclass_fields__)
-        unknown = set(d) - known
-        if unknown:
-            raise ValueError(f"unknown SimGNN config keys {sorted(unknown)}")
-        d = dict(d)
-        if "gcn_dims" in d:
-            d["gcn_dims"] = tuple(d["gcn_dims"])
-        return cls(**d)

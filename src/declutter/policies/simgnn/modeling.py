@@ -9,13 +9,12 @@ own one-hot slots: robot, non-target, then the goal objects in the goal graph's 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import torch
 from torch import nn
 
 from declutter.graphs.scene_graph import NON_TARGET, ROBOT, SceneGraph
+from declutter.policies.pretrained import Pretrained
 from declutter.policies.simgnn.configuration import SimGNNConfig
 
 
@@ -72,7 +71,10 @@ def batch_graphs(features: list[np.ndarray], adjacency: list[np.ndarray]):
     return x, inv[:, :, None] * a * inv[:, None, :], mask
 
 
-class SimGNN(nn.Module):
+class SimGNN(Pretrained, nn.Module):
+    model_type = "simgnn"
+    config_class = SimGNNConfig
+
     def __init__(self, config: SimGNNConfig | None = None):
         super().__init__()
         self.config = cfg = config or SimGNNConfig()
@@ -136,25 +138,3 @@ class SimGNN(nn.Module):
         g2 = batch_graphs([p[1] for p in pairs], [goal.adjacency] * len(graphs))
         extra = torch.from_numpy(np.stack([graph_features(g, goal) for g in graphs]))
         return torch.sigmoid(self(g1, g2, extra)).numpy().astype(float)
-
-    # ------------------------------------------------------------------ checkpoints
-    def save_pretrained(self, folder: str | Path, extra: dict | None = None) -> None:
-        from declutter.training.checkpoint import save_checkpoint
-
-        save_checkpoint(
-            folder, self.state_dict(), {"model": "simgnn", "config": self.config.to_dict(), **(extra or {})}
-        )
-
-    @classmethod
-    def from_pretrained(cls, folder: str | Path) -> SimGNN:
-        from declutter.training.checkpoint import load_checkpoint
-
-        state, meta = load_checkpoint(folder)
-        if meta.get("model") != "simgnn":
-            raise ValueError(f"{folder} holds a {meta.get('model')!r} checkpoint, not a SimGNN")
-        model = cls(SimGNNConfig.from_dict(meta["config"]))
-        try:
-            model.load_state_dict(state)
-        except RuntimeError as exc:
-            raise ValueError(f"{folder}: weights do not fit the SimGNN architecture in its config.json: {exc}") from exc
-        return model.eval()
