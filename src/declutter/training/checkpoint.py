@@ -76,3 +76,19 @@ def load_optimizer(opt: torch.optim.Optimizer, tensors: dict, meta: dict) -> Non
         per[int(k)][name] = v
     state["state"] = dict(per)
     opt.load_state_dict(state)
+
+
+def save_training_state(folder: str | Path, model: torch.nn.Module, opt: torch.optim.Optimizer, meta: dict) -> None:
+    """Model and optimiser in one checkpoint (``model.*`` and ``optim.*`` tensors), so a killed
+    run resumes exactly; ``meta`` (JSON) must say where training stands."""
+    opt_tensors, opt_meta = optimizer_tensors(opt)
+    tensors = {**{f"model.{k}": v for k, v in model.state_dict().items()}, **opt_tensors}
+    save_checkpoint(folder, tensors, {**meta, "optimizer": opt_meta})
+
+
+def load_training_state(
+    folder: str | Path, model: torch.nn.Module, opt: torch.optim.Optimizer, tensors: dict, meta: dict
+):
+    """Restore what :func:`save_training_state` wrote (``tensors, meta`` from :func:`load_checkpoint`)."""
+    model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
+    load_optimizer(opt, {k: v for k, v in tensors.items() if k.startswith("optim.")}, meta["optimizer"])

@@ -27,7 +27,7 @@ from declutter.evaluation.perception import copy_aware_correct
 from declutter.perception.data import load_scene, scene_files
 from declutter.perception.matching import MatchNet, MatchNetConfig
 from declutter.perception.matching.crops import object_crop, rotate_crop, top_down
-from declutter.training.checkpoint import load_checkpoint, load_optimizer, optimizer_tensors, save_checkpoint
+from declutter.training.checkpoint import load_checkpoint, load_training_state, save_training_state
 from declutter.training.curves import plot_log
 
 
@@ -169,8 +169,7 @@ def train_matcher(
     model = MatchNet(mc)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     if meta is not None:
-        model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-        load_optimizer(opt, {k: v for k, v in tensors.items() if k.startswith("optim.")}, meta["optimizer"])
+        load_training_state(ckpt, model, opt, tensors, meta)
     train = load_crops(train_files, mc, progress)
     val = load_crops(val_files, mc, progress) if val_files else []
     if not train:
@@ -207,10 +206,8 @@ def train_matcher(
             with log_path.open("a", newline="") as f:
                 csv.writer(f).writerow(row + [round(time.time() - t0, 1)])
         if done % tc.checkpoint_every == 0 or done == last:
-            opt_tensors, opt_meta = optimizer_tensors(opt)
-            tensors = {**{f"model.{k}": v for k, v in model.state_dict().items()}, **opt_tensors}
             meta_out = {"model": "matchnet", "config": mc.to_dict(), "train": asdict(tc), "iteration": done}
-            save_checkpoint(ckpt, tensors, {**meta_out, "optimizer": opt_meta, "val": scores})
+            save_training_state(ckpt, model, opt, {**meta_out, "val": scores})
     if last < tc.iterations:
         return scores
     model.eval()

@@ -26,7 +26,7 @@ from declutter.perception.inputs import downsample_rgbd, network_input
 from declutter.perception.metrics import pool_scores, segmentation_scores
 from declutter.perception.segmentation import SegNet, SegNetConfig
 from declutter.perception.segmentation.cluster import cluster_instances
-from declutter.training.checkpoint import load_checkpoint, load_optimizer, optimizer_tensors, save_checkpoint
+from declutter.training.checkpoint import load_checkpoint, load_training_state, save_training_state
 from declutter.training.curves import plot_log
 
 
@@ -211,8 +211,7 @@ def train_segmentation(
         _init_from(model, tc.init_from)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     if meta is not None:
-        model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-        load_optimizer(opt, {k: v for k, v in tensors.items() if k.startswith("optim.")}, meta["optimizer"])
+        load_training_state(ckpt, model, opt, tensors, meta)
     train_images = load_images(train_files, mc, progress)
     val_images = load_images(val_files[: max(1, tc.val_images // 2)], mc, progress) if val_files else []
     out.mkdir(parents=True, exist_ok=True)
@@ -258,20 +257,8 @@ def train_segmentation(
             with log_path.open("a", newline="") as f:
                 csv.writer(f).writerow(row)
         if done % tc.checkpoint_every == 0 or done == last:
-            opt_tensors, opt_meta = optimizer_tensors(opt)
-            tensors = {**{f"model.{k}": v for k, v in model.state_dict().items()}, **opt_tensors}
-            save_checkpoint(
-                ckpt,
-                tensors,
-                {
-                    "model": "segnet",
-                    "config": mc.to_dict(),
-                    "train": asdict(tc),
-                    "iteration": done,
-                    "optimizer": opt_meta,
-                    "val": val,
-                },
-            )
+            meta_out = {"model": "segnet", "config": mc.to_dict(), "train": asdict(tc), "iteration": done}
+            save_training_state(ckpt, model, opt, {**meta_out, "val": val})
     if last < tc.iterations:
         return val
     model.eval()

@@ -24,7 +24,7 @@ from tqdm import tqdm
 from declutter.agents.sequencers.graph import ged_similarity
 from declutter.policies.simgnn import SimGNN, SimGNNConfig, encode_pair
 from declutter.policies.simgnn.modeling import batch_graphs, graph_features
-from declutter.training.checkpoint import load_checkpoint, load_optimizer, optimizer_tensors, save_checkpoint
+from declutter.training.checkpoint import load_checkpoint, load_training_state, save_training_state
 from declutter.training.graph_pairs import GraphPair, load_pairs
 
 
@@ -138,8 +138,7 @@ def train_sequencer(
         tensors, meta = load_checkpoint(ckpt)
         model = SimGNN(SimGNNConfig.from_dict(meta["config"]))
         opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-        model.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
-        load_optimizer(opt, {k: v for k, v in tensors.items() if k.startswith("optim.")}, meta["optimizer"])
+        load_training_state(ckpt, model, opt, tensors, meta)
         start = meta["epoch"]
     log_path = out / "log.csv"
     out.mkdir(parents=True, exist_ok=True)
@@ -176,17 +175,14 @@ def train_sequencer(
             csv.writer(f).writerow(
                 [epoch + 1, np.mean(losses), result["mse"], result["pick_agreement"], round(time.time() - t0, 1)]
             )
-        opt_tensors, opt_meta = optimizer_tensors(opt)
-        tensors = {**{f"model.{k}": v for k, v in model.state_dict().items()}, **opt_tensors}
         meta = {
             "model": "simgnn",
             "config": model.config.to_dict(),
             "train": asdict(tc),
             "epoch": epoch + 1,
-            "optimizer": opt_meta,
             "test": result,
         }
-        save_checkpoint(ckpt, tensors, meta)
+        save_training_state(ckpt, model, opt, meta)
         if progress:
             print(
                 f"epoch {epoch + 1}: loss {np.mean(losses):.4f} test mse {result['mse']:.2e} pick {result['pick_agreement']:.3f}"
