@@ -26,16 +26,10 @@ import numpy as np
 from tqdm import tqdm
 
 from declutter.agents.base import Observation
+from declutter.perception.data import body_index_labels
 from declutter.perception.depth_noise import add_depth_noise
 from declutter.perception.metrics import pool_scores, segmentation_scores
 from declutter.tasks.metrics import yaw_error_deg
-
-
-def _true_labels(seg: np.ndarray, bodies: list[int]) -> np.ndarray:
-    out = np.full(seg.shape, -1, dtype=np.int32)
-    for k, b in enumerate(bodies):
-        out[seg == b] = k
-    return out
 
 
 def _cover(pred: np.ndarray, true: np.ndarray) -> dict[int, int]:
@@ -123,7 +117,8 @@ def eval_perception(
             rng = np.random.default_rng([seed, index, 101])
             d_c = add_depth_noise(start.depth, rng) if noise else start.depth
             d_g = add_depth_noise(goal.depth, rng) if noise else goal.depth
-            true_c, true_g = _true_labels(start.segmentation, ep.bodies), _true_labels(goal.segmentation, ep.bodies)
+            true_c = body_index_labels(start.segmentation, ep.bodies)
+            true_g = body_index_labels(goal.segmentation, ep.bodies)
             obs = Observation(start.rgb, d_c, goal.rgb, d_g, start.intrinsics, start.extrinsics, holding=False)
             names = [m.name for m in ep.models]
             orders = [m.symmetry_order for m in ep.models]

@@ -50,8 +50,9 @@ class SceneJob:
 _WORKER: dict = {}
 
 
-def _label(seg: np.ndarray, bodies: list[int]) -> np.ndarray:
-    out = np.full(seg.shape, -1, dtype=np.int16)
+def body_index_labels(seg: np.ndarray, bodies: list[int], dtype=np.int32) -> np.ndarray:
+    """The simulator's body-id mask as indices into ``bodies`` (-1 for table, bin, robot)."""
+    out = np.full(seg.shape, -1, dtype=dtype)
     for k, b in enumerate(bodies):
         out[seg == b] = k
     return out
@@ -87,10 +88,10 @@ def make_scene(job: SceneJob) -> str:
     arrays = {
         "start_rgb": start.rgb,
         "start_depth": _depth_u16(start.depth),
-        "start_seg": _label(start.segmentation, bodies),
+        "start_seg": body_index_labels(start.segmentation, bodies, np.int16),
         "goal_rgb": ep.goal_image.rgb,
         "goal_depth": _depth_u16(ep.goal_image.depth),
-        "goal_seg": _label(ep.goal_image.segmentation, bodies),
+        "goal_seg": body_index_labels(ep.goal_image.segmentation, bodies, np.int16),
         "names": np.array([m.name for m in ep.models]),
         "is_target": np.array(ep.is_target),
         "symmetry_order": np.array([m.symmetry_order for m in ep.models], dtype=np.int16),
@@ -162,6 +163,13 @@ def load_scene(path: str | Path) -> SceneRecord:
         d[k] = d[k].astype(np.float32) / DEPTH_SCALE
     d["names"] = [str(n) for n in d["names"]]
     return SceneRecord(**d)
+
+
+def split_held_out(files: list[Path]) -> tuple[list[Path], list[Path]]:
+    """(train, held out): scenes whose index is a multiple of 10 are held out (all files train
+    when that leaves none)."""
+    held = [f for f in files if int(f.stem.split("_")[1]) % 10 == 0]
+    return [f for f in files if f not in held] or files, held
 
 
 def scene_files(folder: str | Path) -> list[Path]:

@@ -11,8 +11,6 @@ is exact. Scenes whose index is a multiple of 10 are held out.
 from __future__ import annotations
 
 import csv
-import json
-import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,11 +22,11 @@ from torch.nn import functional as F
 from tqdm import tqdm
 
 from declutter.evaluation.perception import copy_aware_correct
-from declutter.perception.data import load_scene, scene_files
+from declutter.perception.data import load_scene, scene_files, split_held_out
 from declutter.perception.matching import MatchNet, MatchNetConfig
 from declutter.perception.matching.crops import object_crop, rotate_crop, top_down
-from declutter.training.checkpoint import load_checkpoint, load_training_state, save_training_state
-from declutter.training.curves import plot_log
+from declutter.training.checkpoint import load_training_state, save_training_state
+from declutter.training.loop import finish_training, resume_point, set_cosine_lr
 
 
 @dataclass(frozen=True)
@@ -156,16 +154,12 @@ def train_matcher(
 ) -> dict:
     tc, mc = train_cfg or MatchTrainConfig(), model_cfg or MatchNetConfig()
     torch.set_num_threads(tc.threads)
-    files = scene_files(data)
-    val_files = [f for f in files if int(f.stem.split("_")[1]) % 10 == 0]
-    train_files = [f for f in files if f not in val_files] or files
+    train_files, val_files = split_held_out(scene_files(data))
     torch.manual_seed(tc.seed)
     ckpt = out / "checkpoint"
-    start, meta = 0, None
-    if resume and (ckpt / "config.json").exists():
-        tensors, meta = load_checkpoint(ckpt)
+    tensors, meta, start = resume_point(ckpt, resume, "iteration")
+    if meta is not None:
         mc = MatchNetConfig.from_dict(meta["config"])
-        start = int(meta["iteration"])
     model = MatchNet(mc)
     opt = torch.optim.AdamW(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     if meta is not None:
@@ -184,8 +178,7 @@ def train_matcher(
     model.train()
     bar = tqdm(range(start, last), desc="train matcher", disable=not progress, initial=start, total=tc.iterations)
     for it in bar:
-        for group in opt.param_groups:
-            group["lr"] = tc.lr * 0.5 * (1.0 + math.cos(math.pi * it / tc.iterations))
+        set_cosine_lr(opt, tc.lr, it, tc.iterations)
         rng = np.random.default_rng([tc.seed, it])
         batch = [
             train[int(k)] for k in rng.choice(len(train), size=min(tc.scenes_per_batch, len(train)), replace=False)
@@ -210,8 +203,6 @@ def train_matcher(
             save_training_state(ckpt, model, opt, {**meta_out, "val": scores})
     if last < tc.iterations:
         return scores
-    model.eval()
-    model.save_pretrained(out / "model", extra={"train": asdict(tc), "val": scores, "data": str(data)})
-    plot_log(log_path, out / "curves.png", "MatchNet training")
-    (out / "metrics.json").write_text(json.dumps(scores, indent=2) + "\n")
+    extra = {"train": asdict(tc), "val": scores, "data": str(data)}
+    finish_training(out, model, extra, scores, log_path, "MatchNet training")
     return scores

@@ -9,8 +9,6 @@ multiple of 10 are held out for validation.
 from __future__ import annotations
 
 import csv
-import json
-import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -20,14 +18,14 @@ import torch
 from torch.nn import functional as F
 from tqdm import tqdm
 
-from declutter.perception.data import load_scene, scene_files
+from declutter.perception.data import load_scene, scene_files, split_held_out
 from declutter.perception.depth_noise import DepthNoiseConfig, add_depth_noise
 from declutter.perception.inputs import downsample_rgbd, network_input
 from declutter.perception.metrics import pool_scores, segmentation_scores
 from declutter.perception.segmentation import SegNet, SegNetConfig
 from declutter.perception.segmentation.cluster import cluster_instances
 from declutter.training.checkpoint import load_checkpoint, load_training_state, save_training_state
-from declutter.training.curves import plot_log
+from declutter.training.loop import finish_training, resume_point, set_cosine_lr
 
 
 @dataclass(frozen=True)
@@ -196,16 +194,12 @@ def train_segmentation(
     final weights in ``out/model``. ``stop_after`` ends this run after that many iterations."""
     tc, mc = train_cfg or SegTrainConfig(), model_cfg or SegNetConfig()
     torch.set_num_threads(tc.threads)
-    files = scene_files(data)
-    val_files = [f for f in files if int(f.stem.split("_")[1]) % 10 == 0]
-    train_files = [f for f in files if f not in val_files] or files
+    train_files, val_files = split_held_out(scene_files(data))
     torch.manual_seed(tc.seed)  # initialisation only
     ckpt = out / "checkpoint"
-    start, meta = 0, None
-    if resume and (ckpt / "config.json").exists():
-        tensors, meta = load_checkpoint(ckpt)
+    tensors, meta, start = resume_point(ckpt, resume, "iteration")
+    if meta is not None:
         mc = SegNetConfig.from_dict(meta["config"])
-        start = int(meta["iteration"])
     model = SegNet(mc)
     if meta is None and tc.init_from:
         _init_from(model, tc.init_from)
@@ -226,8 +220,7 @@ def train_segmentation(
     t0 = time.time()
     bar = tqdm(range(start, last), desc="train segmentation", disable=not progress, initial=start, total=tc.iterations)
     for it in bar:
-        for group in opt.param_groups:  # cosine decay, a function of the iteration alone
-            group["lr"] = tc.lr * 0.5 * (1.0 + math.cos(math.pi * it / tc.iterations))
+        set_cosine_lr(opt, tc.lr, it, tc.iterations)
         x, y = make_batch(train_images, tc, mc, np.random.default_rng([tc.seed, it]))
         loss, parts = segnet_loss(model(x), y, tc)
         opt.zero_grad()
@@ -235,34 +228,18 @@ def train_segmentation(
         opt.step()
         bar.set_postfix(loss=f"{loss.item():.3f}")
         done = it + 1
-        row = None
-        if done % tc.validate_every == 0 or done == tc.iterations:
+        validating = done % tc.validate_every == 0 or done == tc.iterations
+        if validating:
             val = validate(model, val_images, tc.noise) if val_images else {}
+        if validating or done % 20 == 0:
             row = [done, loss.item(), parts["fg"], parts["centre"], parts["offset"], parts.get("boundary", "")]
-            row += [val.get("object_f"), val.get("overlap_f"), val.get("boundary_f"), round(time.time() - t0, 1)]
-        elif done % 20 == 0:
-            row = [
-                done,
-                loss.item(),
-                parts["fg"],
-                parts["centre"],
-                parts["offset"],
-                parts.get("boundary", ""),
-                "",
-                "",
-                "",
-                round(time.time() - t0, 1),
-            ]
-        if row is not None:
+            row += [val.get(k) for k in ("object_f", "overlap_f", "boundary_f")] if validating else ["", "", ""]
             with log_path.open("a", newline="") as f:
-                csv.writer(f).writerow(row)
+                csv.writer(f).writerow(row + [round(time.time() - t0, 1)])
         if done % tc.checkpoint_every == 0 or done == last:
             meta_out = {"model": "segnet", "config": mc.to_dict(), "train": asdict(tc), "iteration": done}
             save_training_state(ckpt, model, opt, {**meta_out, "val": val})
     if last < tc.iterations:
         return val
-    model.eval()
-    model.save_pretrained(out / "model", extra={"train": asdict(tc), "val": val, "data": str(data)})
-    plot_log(log_path, out / "curves.png", "SegNet training")
-    (out / "metrics.json").write_text(json.dumps(val, indent=2) + "\n")
+    finish_training(out, model, {"train": asdict(tc), "val": val, "data": str(data)}, val, log_path, "SegNet training")
     return val

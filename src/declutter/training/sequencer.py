@@ -10,7 +10,6 @@ killed run continues exactly where it stopped.
 from __future__ import annotations
 
 import csv
-import json
 import math
 import time
 from collections import defaultdict
@@ -24,8 +23,9 @@ from tqdm import tqdm
 from declutter.agents.sequencers.graph import ged_similarity
 from declutter.policies.simgnn import SimGNN, SimGNNConfig, encode_pair
 from declutter.policies.simgnn.modeling import batch_graphs, graph_features
-from declutter.training.checkpoint import load_checkpoint, load_training_state, save_training_state
+from declutter.training.checkpoint import load_training_state, save_training_state
 from declutter.training.graph_pairs import GraphPair, load_pairs
+from declutter.training.loop import finish_training, resume_point, set_cosine_lr
 
 
 @dataclass
@@ -132,14 +132,12 @@ def train_sequencer(
     torch.manual_seed(tc.seed)  # parameter initialisation only; training draws from its generators
     model = SimGNN(mc)
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
-    start = 0
     ckpt = out / "checkpoint"
-    if resume and (ckpt / "config.json").exists():
-        tensors, meta = load_checkpoint(ckpt)
+    tensors, meta, start = resume_point(ckpt, resume, "epoch")
+    if meta is not None:
         model = SimGNN(SimGNNConfig.from_dict(meta["config"]))
         opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
         load_training_state(ckpt, model, opt, tensors, meta)
-        start = meta["epoch"]
     log_path = out / "log.csv"
     out.mkdir(parents=True, exist_ok=True)
     if start == 0:
@@ -151,8 +149,7 @@ def train_sequencer(
         t0 = time.time()
         model.train()
         rng = np.random.default_rng([tc.seed, epoch])
-        for group in opt.param_groups:  # cosine decay, a function of the epoch alone (resumable)
-            group["lr"] = tc.lr * 0.5 * (1.0 + math.cos(math.pi * epoch / tc.epochs))
+        set_cosine_lr(opt, tc.lr, epoch, tc.epochs)
         losses = []
         batches = _decision_batches(train, tc.batch_size, rng)
         for idx in tqdm(batches, desc=f"epoch {epoch + 1}/{tc.epochs}", disable=not progress, leave=False):
@@ -189,8 +186,6 @@ def train_sequencer(
             )
     if last < tc.epochs:
         return result
-    model.save_pretrained(
-        out / "model", extra={"train": asdict(tc), "epochs": tc.epochs, "test": result, "data": str(data)}
-    )
-    (out / "metrics.json").write_text(json.dumps(result, indent=2) + "\n")
+    extra = {"train": asdict(tc), "epochs": tc.epochs, "test": result, "data": str(data)}
+    finish_training(out, model, extra, result)
     return result

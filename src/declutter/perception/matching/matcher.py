@@ -95,7 +95,8 @@ class LearnedMatcher(Matcher):
         if cur is None:
             raise RuntimeError("call match() before rotations()")
         out = {}
+        cur_ids, goal_ids = set(cur.ids), set(goal.ids)
         for i, g in match.items():
-            if g is not None and i in cur.ids and g in goal.ids:
+            if g is not None and i in cur_ids and g in goal_ids:
                 out[i] = estimate_rotation(cur, i, goal, g)[0]
         return out

@@ -42,10 +42,11 @@ def estimate_rotation(
     goal_cells = np.argwhere(goal.labels == g)
     if len(cells) == 0 or len(goal_cells) == 0:
         return 0.0, 0.0
+    pivot = cells.mean(axis=0)  # the whole object's centroid, before subsampling
     if len(cells) > max_points:  # an even subsample, the same for every call
         cells = cells[np.linspace(0, len(cells) - 1, max_points).astype(int)]
     feats = _features(current, cells)
-    pts = cells - current.centroid(i)
+    pts = cells - pivot
     centre = goal_cells.mean(axis=0)
     coarse = np.radians(np.arange(0, 360, coarse_deg))
     score = _score(coarse, pts, feats, goal, g, centre)
