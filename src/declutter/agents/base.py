@@ -97,6 +97,12 @@ class ModularAgent(Agent):
         if obs.holding:
             return self.placer.plan(obs)
         candidates = self.sequencer.order(obs)
+        if getattr(self.grasper, "chooses_push", False):  # it weighs push against grasp itself
+            for obj in candidates:
+                action = self.grasper.plan(obs, obj, allow_push=True)
+                if action is not None:
+                    return action
+            return Action("done", info={"why": "nothing left to do" if not candidates else "no feasible action"})
         for obj in candidates:
             action = self.grasper.plan(obs, obj)
             if action is not None and action.primitive == "grasp":

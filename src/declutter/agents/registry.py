@@ -12,6 +12,7 @@ from __future__ import annotations
 from declutter.agents.base import Agent
 
 AGENTS = ("oracle",)
+GRASPERS = ("oracle", "learned", "heuristic")
 
 
 def resolve_parts(sequencer: str | None, segmenter: str | None, matcher: str | None) -> tuple[str, str, str]:
@@ -29,7 +30,7 @@ def resolve_parts(sequencer: str | None, segmenter: str | None, matcher: str | N
     return seq, seg, match
 
 
-def agent_label(name: str, sequencer=None, segmenter=None, matcher=None) -> str:
+def agent_label(name: str, sequencer=None, segmenter=None, matcher=None, grasper=None) -> str:
     """The name records carry: ``oracle``, ``oracle+exact-ged``, ``oracle+exact-ged+seg-learned``..."""
     label = name
     if sequencer is not None:
@@ -38,35 +39,76 @@ def agent_label(name: str, sequencer=None, segmenter=None, matcher=None) -> str:
         label += f"+seg-{segmenter}"
     if matcher is not None:
         label += f"+match-{matcher}"
+    if grasper not in (None, "oracle"):
+        label += f"+grasp-{grasper}"
     return label
 
 
+def make_grasper(name: str, sequencer=None, weights=None):
+    """A grasper part; pixel graspers take the chosen object's mask from ``sequencer``'s
+    segmentation, or from the simulator when the sequencer is the oracle (``None``)."""
+    if name not in GRASPERS:
+        raise ValueError(f"unknown grasper {name!r}; choose from {', '.join(GRASPERS)}")
+    if name == "oracle":
+        from declutter.agents.oracle.parts import OracleGrasper
+
+        return OracleGrasper()
+    from declutter.agents.graspers.masks import OracleBodyMasks, SequencerInstanceMasks
+
+    masks = OracleBodyMasks() if sequencer is None else SequencerInstanceMasks(sequencer)
+    if name == "heuristic":
+        from declutter.agents.graspers.heuristic import HeuristicGrasper
+
+        return HeuristicGrasper(masks)
+    from declutter.agents.graspers.learned import LearnedGrasper
+
+    return LearnedGrasper.from_pretrained(masks, weights)
+
+
 def make_agent(
-    name: str, sequencer: str | None = None, segmenter: str | None = None, matcher: str | None = None
+    name: str,
+    sequencer: str | None = None,
+    segmenter: str | None = None,
+    matcher: str | None = None,
+    grasper: str | None = None,
 ) -> Agent:
     if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(AGENTS)}")
+    from declutter.agents.base import ModularAgent
     from declutter.agents.oracle.parts import make_oracle_agent
 
     agent = make_oracle_agent()
     seq, seg, match = resolve_parts(sequencer, segmenter, matcher)
+    pixel_grasper = grasper not in (None, "oracle")
     if seq == "oracle":
-        return agent
-    from declutter.agents.base import ModularAgent
-    from declutter.agents.oracle.instance_bridge import OracleBodyOfInstance
-    from declutter.agents.sequencers.registry import make_sequencer
+        if not pixel_grasper:
+            return agent
+        part = agent.sequencer
+        grasp_part = make_grasper(grasper)
+    else:
+        from declutter.agents.oracle.instance_bridge import OracleBodyOfInstance
+        from declutter.agents.sequencers.registry import make_sequencer
 
-    part = make_sequencer(seq, segmenter=seg, matcher=match)
-    if seg != "oracle":  # the oracle grasper acts on bodies: it is told which body each instance shows
-        part = OracleBodyOfInstance(part)
-    return ModularAgent(part, agent.grasper, agent.placer, name=agent_label(name, sequencer, segmenter, matcher))
+        part = make_sequencer(seq, segmenter=seg, matcher=match)
+        grasp_part = make_grasper(grasper, sequencer=part) if pixel_grasper else agent.grasper
+        if (
+            seg != "oracle" and not pixel_grasper
+        ):  # the oracle grasper acts on bodies: it is told which body each instance shows
+            part = OracleBodyOfInstance(part)
+    label = agent_label(name, sequencer, segmenter, matcher, grasper)
+    return ModularAgent(part, grasp_part, agent.placer, name=label)
 
 
-def describe_parts(name: str, sequencer: str | None = None, segmenter: str | None = None, matcher=None) -> dict:
+def describe_parts(
+    name: str, sequencer: str | None = None, segmenter: str | None = None, matcher=None, grasper=None
+) -> dict:
     """Which implementation each part runs and which parts read ground truth, for reports."""
     if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(AGENTS)}")
     seq, seg, match = resolve_parts(sequencer, segmenter, matcher)
-    parts = {"segmenter": seg, "matcher": match, "sequencer": seq, "grasper": "oracle", "placer": "oracle"}
+    grasp = grasper or "oracle"
+    parts = {"segmenter": seg, "matcher": match, "sequencer": seq, "grasper": grasp, "placer": "oracle"}
+    if grasp != "oracle":  # a pixel grasper's target mask: the simulator's, or the sequencer's segmentation
+        parts["grasp_target_mask"] = "oracle (simulator mask)" if seq == "oracle" else f"segmenter {seg}"
     parts["ground_truth"] = sorted(k for k, v in parts.items() if v.startswith("oracle") or v.startswith("none"))
     return parts

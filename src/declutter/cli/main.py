@@ -70,6 +70,18 @@ def _check_perception(sequencer, segmenter, matcher) -> None:
         raise CliError(str(exc)) from None
 
 
+def _check_grasper(name: str | None) -> None:
+    from declutter.agents.registry import GRASPERS
+
+    if name is not None and name not in GRASPERS:
+        raise CliError(f"unknown grasper {name!r}; choose from {', '.join(GRASPERS)}")
+    if name == "learned":
+        from declutter.agents.graspers.learned import DEFAULT_WEIGHTS
+
+        if not (DEFAULT_WEIGHTS / "model.safetensors").is_file():
+            raise CliError(f"no push/grasp weights in {DEFAULT_WEIGHTS}: train them with `declutter train push-grasp`")
+
+
 def cmd_eval(args) -> None:
     from declutter.evaluation.runner import dumps, evaluate, table2_markdown
 
@@ -81,6 +93,7 @@ def cmd_eval(args) -> None:
     _check_common(args)
     _check_sequencer(args.sequencer)
     _check_perception(args.sequencer, args.segmenter, args.matcher)
+    _check_grasper(args.grasper)
     out = _writable_dir(args.out)
     summaries = []
     for s in settings:
@@ -97,6 +110,7 @@ def cmd_eval(args) -> None:
                 sequencer=args.sequencer,
                 segmenter=args.segmenter,
                 matcher=args.matcher,
+                grasper=args.grasper,
             )
         )
         print(dumps(summaries[-1], indent=2))
@@ -152,8 +166,12 @@ def cmd_train(args) -> None:
         from declutter.cli.perception import cmd_train_perception
 
         return cmd_train_perception(args)
+    if args.part == "push-grasp":
+        from declutter.cli.grasping import cmd_train_push_grasp
+
+        return cmd_train_push_grasp(args)
     if args.part != "sequencer":
-        raise CliError(f"unknown part {args.part!r}; trainable here: sequencer, segmentation, matcher")
+        raise CliError(f"unknown part {args.part!r}; trainable here: sequencer, segmentation, matcher, push-grasp")
     from declutter.training.graph_pairs import generate
     from declutter.training.sequencer import SequencerTrainConfig, train_sequencer
 
@@ -236,6 +254,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--matcher", default=None, help="learned or oracle (default: learned unless the segmenter is oracle)"
     )
+    ev.add_argument(
+        "--grasper", default=None, help="oracle (default), learned (push/grasp Q-network) or heuristic (depth only)"
+    )
     ev.set_defaults(fn=cmd_eval)
     demo = sub.add_parser("demo", help="one episode with an animation, goal and final images")
     demo.add_argument("--setting", default="rot-sel", choices=list(SETTINGS))
@@ -255,17 +276,20 @@ def build_parser() -> argparse.ArgumentParser:
     gr.add_argument("--out", default="runs/graphs")
     gr.set_defaults(fn=cmd_graph)
     tr = sub.add_parser("train", help="train a learned part (resumable)")
-    tr.add_argument("part", help="sequencer, segmentation or matcher")
+    tr.add_argument("part", help="sequencer, segmentation, matcher or push-grasp")
     tr.add_argument("--scenes", type=int, default=600, help="simulated scenes of graph pairs (train objects)")
     tr.add_argument("--epochs", type=int, default=150)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--out", default=None, help="default: runs/<part>")
     tr.add_argument("--data", default="runs/perception/data", help="segmentation, matcher: `declutter data` folder")
-    tr.add_argument("--iterations", type=int, default=None, help="segmentation, matcher: training iterations")
-    tr.add_argument("--threads", type=int, default=2, help="segmentation, matcher: torch CPU threads")
+    tr.add_argument("--iterations", type=int, default=None, help="segmentation, matcher, push-grasp: iterations")
+    tr.add_argument("--threads", type=int, default=2, help="segmentation, matcher, push-grasp: torch CPU threads")
+    tr.add_argument("--objects", default="train", help="push-grasp: objects of the training piles")
+    tr.add_argument("--trunk", default="compact", help="push-grasp: Q-network trunk (compact, tiny)")
     tr.add_argument("--init-from", default=None, help="segmentation: start from these SegNet weights")
     tr.add_argument("--boundary-head", action="store_true", help="segmentation: add the object-boundary head")
     tr.add_argument("--restart", action="store_true", help="ignore an existing checkpoint")
+    tr.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out (the default)")
     tr.set_defaults(fn=cmd_train)
     es = sub.add_parser("eval-sequencing", help="paper Table 3: planning steps per sequencer")
     es.add_argument("--episodes", type=int, default=20)
@@ -292,9 +316,10 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--sequencers", default="simgnn,exact-ged")
     bs.add_argument("--out", default="runs/sequencing")
     bs.set_defaults(fn=cmd_bench_sequencer)
-    from declutter.cli import perception
+    from declutter.cli import grasping, perception
 
     perception.register(sub)
+    grasping.register(sub)
     return parser
 
 

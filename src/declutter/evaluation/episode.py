@@ -37,6 +37,7 @@ class EpisodeJob:
     sequencer: str | None = None  # parts to swap into the agent (see agents.registry)
     segmenter: str | None = None
     matcher: str | None = None
+    grasper: str | None = None
 
 
 def observe(

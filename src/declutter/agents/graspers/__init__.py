@@ -1,0 +1,1 @@
+"""Graspers that act from pixels: the learned Q-network and a depth-only heuristic baseline."""

@@ -1,0 +1,81 @@
+"""Where a pixel grasper gets the chosen object's mask, and the heightmap it acts on.
+
+A sequencer names an object; a grasper that acts from pixels needs that object's mask. With
+the oracle sequencer the object is a simulator body and its mask is the simulator's (an oracle
+part); with a graph sequencer it is an instance of the sequencer's own segmentation.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from declutter.agents.base import Observation
+from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
+
+
+@dataclass
+class TargetView:
+    """The observation on the workspace grid: colour, height and the target's cells."""
+
+    color: np.ndarray
+    height: np.ndarray
+    mask: np.ndarray
+
+
+class MaskSource(ABC):
+    name = "masks"
+    uses_ground_truth = False
+
+    def reset(self, ground_truth=None) -> None:
+        pass
+
+    @abstractmethod
+    def image_mask(self, obs: Observation, obj) -> np.ndarray:
+        """(H, W) bool: the camera pixels of object ``obj``."""
+
+
+class OracleBodyMasks(MaskSource):
+    """The simulator's mask of a body (privileged: an oracle part)."""
+
+    name = "oracle"
+    uses_ground_truth = True
+
+    def reset(self, ground_truth=None) -> None:
+        if ground_truth is None:
+            raise ValueError("oracle masks need ground truth")
+        self.gt = ground_truth
+
+    def image_mask(self, obs: Observation, obj) -> np.ndarray:
+        return self.gt.segmentation(obs) == obj
+
+
+class SequencerInstanceMasks(MaskSource):
+    """The instance mask of the graph sequencer's last segmentation of this frame."""
+
+    name = "sequencer"
+
+    def __init__(self, sequencer):
+        self.sequencer = sequencer
+
+    @property
+    def uses_ground_truth(self) -> bool:
+        return self.sequencer.uses_ground_truth
+
+    def image_mask(self, obs: Observation, obj) -> np.ndarray:
+        labels = self.sequencer.last_image_labels
+        if labels is None:
+            raise RuntimeError("the sequencer has not segmented this frame yet")
+        return labels == obj
+
+
+def target_view(obs: Observation, image_mask: np.ndarray, workspace: WorkspaceConfig) -> TargetView:
+    """Project the current RGB-D and the object's pixels onto the workspace heightmap."""
+    if obs.rgb is None or obs.depth is None:
+        raise ValueError("a pixel grasper needs the current RGB-D image")
+    color, height, labels = project_heightmap(
+        obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, workspace, labels=image_mask.astype(np.int32)
+    )
+    return TargetView(color, height, labels == 1)

@@ -1,0 +1,134 @@
+"""Acting with the Q-network: masked Q-maps, the best (or an exploratory) pixel and rotation.
+
+GRASP maps are masked to the target's cells, PUSH maps to free table near the target (a push
+must start where the lowered fingers touch only the table, and a push far from the target
+cannot free it); the action is the best cell over both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.nn import functional as F
+
+from declutter.policies.push_grasp.configuration import PushGraspConfig
+from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled
+from declutter.policies.push_grasp.modeling import PushGraspNet
+from declutter.simulation.heightmap import WorkspaceConfig
+from declutter.simulation.primitives import grasp_height_for_top
+
+PUSH_START_MAX_HEIGHT = 0.012  # m: a push starts on bare table (fingers lowered to ~1 cm)
+PUSH_REACH = 0.10  # m: pushes start within this distance of the target
+FINGER_FOOTPRINT = 0.012  # m: half-size of the closed fingers' footprint at the push start
+GRASP_TOP_RADIUS = 0.012  # m: the target's top near the grasp point sets the grasp height
+
+
+@dataclass
+class Decision:
+    primitive: str  # "push" | "grasp"
+    rotation: int
+    row: int  # network cell
+    col: int
+    q: float
+    x: float
+    y: float
+    yaw: float
+    z: float | None  # grasp-target height for a grasp
+    explored: bool = False
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Square dilation by ``radius`` cells (two separable max-pools: cheap at any radius)."""
+    if radius <= 0:
+        return mask
+    t = torch.from_numpy(mask.astype(np.float32))[None, None]
+    t = F.max_pool2d(t, (2 * radius + 1, 1), stride=1, padding=(radius, 0))
+    t = F.max_pool2d(t, (1, 2 * radius + 1), stride=1, padding=(0, radius))
+    return t[0, 0].numpy() > 0
+
+
+def action_masks(height: np.ndarray, mask: np.ndarray, cfg: PushGraspConfig, workspace: WorkspaceConfig):
+    """(push, grasp) boolean maps on the network grid where each primitive may start."""
+    s = cfg.input_stride
+    cell = workspace.pixel_size * s
+    grasp = pooled(mask, s)
+    blocked = _dilate(pooled(height > PUSH_START_MAX_HEIGHT, s), int(round(FINGER_FOOTPRINT / cell)))
+    near = _dilate(grasp, int(round(PUSH_REACH / cell)))
+    return near & ~blocked, grasp
+
+
+class PushGraspPolicy:
+    """A :class:`PushGraspNet` plus the masks and the pixel-to-world geometry it acts through."""
+
+    def __init__(self, net: PushGraspNet, workspace: WorkspaceConfig | None = None):
+        self.net = net.eval()
+        self.cfg = net.config
+        self.workspace = workspace or WorkspaceConfig()
+        expected = self.cfg.grid * self.cfg.input_stride
+        if self.workspace.shape != (expected, expected):
+            raise ValueError(
+                f"the network expects a {expected}-cell heightmap, the workspace has {self.workspace.shape}"
+            )
+
+    @classmethod
+    def from_pretrained(cls, folder: str | Path, workspace: WorkspaceConfig | None = None) -> PushGraspPolicy:
+        return cls(PushGraspNet.from_pretrained(folder), workspace)
+
+    def q_maps(self, color, height, mask) -> torch.Tensor:
+        return self.net.q_maps(network_input(color, height, mask, self.cfg))
+
+    def decide(
+        self,
+        color: np.ndarray,
+        height: np.ndarray,
+        mask: np.ndarray,
+        epsilon: float = 0.0,
+        rng: np.random.Generator | None = None,
+        exclude: np.ndarray | None = None,
+        q: torch.Tensor | None = None,
+    ) -> Decision:
+        """Best masked action; with probability ``epsilon`` (drawn from ``rng``) a random valid one.
+
+        ``exclude`` (2, rotations, grid, grid) bool marks actions not to repeat (a grasp that
+        just failed on an unchanged scene); ``q`` reuses Q-maps already computed for this input.
+        """
+        q = self.q_maps(color, height, mask) if q is None else q
+        push_ok, grasp_ok = action_masks(height, mask, self.cfg, self.workspace)
+        valid = np.stack([np.broadcast_to(m, q.shape[1:]) for m in (push_ok, grasp_ok)]).copy()
+        if exclude is not None and (valid & ~exclude).any():
+            valid &= ~exclude
+        explored = False
+        if epsilon > 0 and rng is not None and rng.random() < epsilon:
+            explored = True
+            heads = [h for h in (0, 1) if valid[h].any()]
+            head = heads[int(rng.integers(len(heads)))]
+            options = np.argwhere(valid[head])
+            rot, row, col = options[int(rng.integers(len(options)))]
+            flat = (head, rot, row, col)
+        else:
+            scores = np.where(valid, q.numpy(), -np.inf)
+            flat = np.unravel_index(int(np.argmax(scores)), scores.shape)
+        head, rot, row, col = (int(v) for v in flat)
+        return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, explored)
+
+    def _decision(self, head, rot, row, col, q, height, mask, explored) -> Decision:
+        x, y = cell_to_world(row, col, self.workspace, self.cfg.input_stride)
+        yaw = self.cfg.angle(rot)
+        z = None
+        if head == 1:
+            z = grasp_height_for_top(self._target_top(height, mask, x, y))
+        return Decision("grasp" if head == 1 else "push", rot, row, col, q, x, y, yaw, z, explored)
+
+    def _target_top(self, height: np.ndarray, mask: np.ndarray, x: float, y: float) -> float:
+        ws = self.workspace
+        r0, c0 = ws.to_pixel(x, y)
+        k = int(round(GRASP_TOP_RADIUS / ws.pixel_size))
+        win = (slice(max(r0 - k, 0), r0 + k + 1), slice(max(c0 - k, 0), c0 + k + 1))
+        cells = height[win][mask[win]]
+        return float(cells.max()) if cells.size else float(height[win].max())

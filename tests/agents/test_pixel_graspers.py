@@ -1,0 +1,72 @@
+import numpy as np
+import pytest
+
+from declutter.agents.base import Observation
+from declutter.agents.graspers.heuristic import HeuristicGrasper
+from declutter.agents.graspers.learned import LearnedGrasper
+from declutter.agents.graspers.masks import MaskSource
+from declutter.agents.registry import describe_parts, make_grasper
+from declutter.evaluation.episode import execute
+from declutter.policies.push_grasp import PushGraspConfig, PushGraspNet
+from declutter.policies.push_grasp.policy import PushGraspPolicy
+from declutter.simulation.objects import resolve_objects
+from declutter.simulation.primitives import Primitives
+
+
+class _SimulatorMask(MaskSource):
+    """Test stand-in: the mask of the frame the test rendered."""
+
+    def __init__(self):
+        self.image = None
+
+    def image_mask(self, obs, obj):
+        return self.image.segmentation == obj
+
+
+def _observe(world, masks, holding=False):
+    image = world.render()
+    masks.image = image
+    return Observation(image.rgb, image.depth, image.rgb, image.depth, image.intrinsics, image.extrinsics, holding)
+
+
+def _one_object(world, name="004_sugar_box"):
+    model = next(m for m in resolve_objects("train") if m.name == name)
+    body = world.add_object(model, 0.5, 0.05, 0.4)
+    world.settle()
+    return body
+
+
+def test_heuristic_grasper_picks_a_lone_object_from_depth(world):
+    body = _one_object(world)
+    masks = _SimulatorMask()
+    grasper = HeuristicGrasper(masks)
+    grasper.reset()
+    action = grasper.plan(_observe(world, masks), body)
+    assert action.primitive == "grasp"
+    prim = Primitives(world)
+    result = execute(prim, action)
+    assert result.success and world.pose(body)[0][2] > 0.15
+
+
+def test_learned_grasper_acts_on_the_mask_and_does_not_repeat_a_failed_grasp(world):
+    body = _one_object(world)
+    masks = _SimulatorMask()
+    net = PushGraspNet(PushGraspConfig(trunk="tiny", width=8, head_width=8))
+    grasper = LearnedGrasper(PushGraspPolicy(net), masks)
+    grasper.reset()
+    obs = _observe(world, masks)
+    first = grasper.plan(obs, body)
+    assert first.primitive in ("grasp", "push")
+    if first.primitive == "grasp":  # the scene did not change and nothing is held: a failure
+        second = grasper.plan(obs, body)
+        assert (second.x, second.y, second.yaw) != (first.x, first.y, first.yaw)
+    pos = world.pose(body)[0]
+    assert np.hypot(first.x - pos[0], first.y - pos[1]) < 0.15
+
+
+def test_pixel_graspers_by_name_and_their_parts():
+    assert isinstance(make_grasper("heuristic"), HeuristicGrasper)
+    with pytest.raises(ValueError, match="unknown grasper"):
+        make_grasper("magic")
+    parts = describe_parts("oracle", grasper="heuristic")
+    assert parts["grasper"] == "heuristic" and parts["grasp_target_mask"].startswith("oracle")

@@ -1,0 +1,102 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+from torch.nn import functional as F
+
+from declutter.policies.push_grasp import PushGraspConfig, PushGraspNet
+from declutter.policies.push_grasp.inputs import HeightmapError, network_input
+from declutter.policies.push_grasp.modeling import rotation_grid
+from declutter.policies.push_grasp.policy import PushGraspPolicy, action_masks
+from declutter.simulation.heightmap import WorkspaceConfig
+from declutter.training.replay import PrioritizedReplay
+
+TINY = PushGraspConfig(trunk="tiny", width=8, head_width=8)
+
+
+def _scene():
+    color = np.full((256, 256, 3), 120, np.uint8)
+    height = np.zeros((256, 256), np.float32)
+    height[100:140, 110:130] = 0.05  # a 4 x 8 cm block
+    mask = height > 0.01
+    return color, height, mask
+
+
+@pytest.mark.parametrize("k", [0, 1, 3, 4, 6, 9, 13])
+def test_rotation_puts_the_action_direction_along_rows(k):
+    n, c, a = 65, 32, 2 * math.pi * k / 16
+    img = torch.zeros(1, 1, n, n)
+    for t in range(25):  # a ray from the centre along yaw a: (row, col) = (cos a, sin a)
+        img[0, 0, round(c + t * math.cos(a)), round(c + t * math.sin(a))] = 1
+    turned = F.grid_sample(img, rotation_grid(torch.tensor([a]), n), align_corners=False)[0, 0]
+    rows, cols = np.nonzero(turned.numpy() > 0.3)
+    assert rows.min() >= c - 1 and rows.max() >= c + 20 and cols.min() >= c - 1 and cols.max() <= c + 1
+    back = F.grid_sample(turned[None, None], rotation_grid(torch.tensor([a]), n, inverse=True), align_corners=False)
+    assert float(back[0, 0, round(c + 15 * math.cos(a)), round(c + 15 * math.sin(a))]) > 0.3
+
+
+def test_q_maps_cover_both_heads_and_every_rotation():
+    net = PushGraspNet(TINY).eval()
+    q = net.q_maps(network_input(*_scene(), TINY))
+    assert q.shape == (2, 16, 128, 128) and torch.isfinite(q).all()
+
+
+def test_bad_heightmaps_are_refused_with_the_problem_named():
+    color, height, mask = _scene()
+    with pytest.raises(HeightmapError, match="height map must be"):
+        network_input(color, height[:200], mask, TINY)
+    bad = height.copy()
+    bad[3, 3] = np.nan
+    with pytest.raises(HeightmapError, match="NaN"):
+        network_input(color, bad, mask, TINY)
+    with pytest.raises(HeightmapError, match="empty"):
+        network_input(color, height, np.zeros_like(mask), TINY)
+    with pytest.raises(ValueError, match="expected input"):
+        PushGraspNet(TINY)(torch.zeros(1, 4, 128, 128), torch.zeros(1, dtype=torch.long))
+
+
+def test_grasps_stay_on_the_target_and_pushes_start_on_free_table():
+    color, height, mask = _scene()
+    policy = PushGraspPolicy(PushGraspNet(TINY))
+    push, grasp = action_masks(height, mask, TINY, WorkspaceConfig())
+    assert grasp.sum() == mask.reshape(128, 2, 128, 2).any(axis=(1, 3)).sum()
+    assert not (push & grasp).any() and push.any()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        d = policy.decide(color, height, mask, epsilon=1.0, rng=rng)
+        cells = mask[2 * d.row : 2 * d.row + 2, 2 * d.col : 2 * d.col + 2]
+        assert cells.any() if d.primitive == "grasp" else height[2 * d.row, 2 * d.col] < 0.01
+    a = [policy.decide(color, height, mask, 1.0, np.random.default_rng(5)).to_dict() for _ in range(2)]
+    assert a[0] == a[1]  # same seed, same exploration
+
+
+def test_checkpoint_of_another_architecture_is_refused(tmp_path):
+    PushGraspNet(TINY).save_pretrained(tmp_path / "tiny")
+    import json
+
+    cfg = json.loads((tmp_path / "tiny" / "config.json").read_text())
+    cfg["config"]["trunk"] = "compact"
+    (tmp_path / "tiny" / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(ValueError, match="do not fit the PushGraspNet architecture"):
+        PushGraspNet.from_pretrained(tmp_path / "tiny")
+    from declutter.policies.simgnn import SimGNN
+
+    SimGNN().save_pretrained(tmp_path / "simgnn")
+    with pytest.raises(ValueError, match="not a PushGraspNet"):
+        PushGraspNet.from_pretrained(tmp_path / "simgnn")
+
+
+def test_replay_samples_by_priority_and_round_trips():
+    buf = PrioritizedReplay(4, 128)
+    x = network_input(*_scene(), TINY)
+    for i in range(6):  # wraps around: capacity 4
+        buf.add(x, (i % 2, i, 10 + i, 20 + i), label=0.1 * i, error=10.0 if i == 5 else 0.0)
+    assert len(buf) == 4 and buf.next == 2
+    picks = [int(buf.sample(1, np.random.default_rng(s)).index[0]) for s in range(40)]
+    assert picks.count(1) > 20  # slot 1 holds the experience with the large error
+    tensors, meta = buf.state()
+    again = PrioritizedReplay.from_state(tensors, meta)
+    b1, b2 = buf.sample(2, np.random.default_rng(3)), again.sample(2, np.random.default_rng(3))
+    assert torch.equal(b1.inputs, b2.inputs) and torch.equal(b1.actions, b2.actions)
+    assert torch.allclose(buf.inputs(np.array([0]))[0, 3], x[0, 3], atol=1e-2)
