@@ -69,4 +69,8 @@ def test_pixel_graspers_by_name_and_their_parts():
     with pytest.raises(ValueError, match="unknown grasper"):
         make_grasper("magic")
     parts = describe_parts("oracle", grasper="heuristic")
-    assert parts["grasper"] == "heuristic" and parts["grasp_target_mask"].startswith("oracle")
+    assert (
+        parts["grasper"] == "heuristic"
+        and parts["object_masks"].startswith("oracle")
+        and "object_masks" in parts["ground_truth"]
+    )

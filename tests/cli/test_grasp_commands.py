@@ -36,3 +36,26 @@ def test_eval_grasp_writes_scenes_and_summary(tmp_path, capsys):
     assert summary["scenes"] == 1 and summary["parts"]["grasper"] == "heuristic"
     assert 0.0 <= summary["target_pick_success"] <= 1.0
     assert len((out / "scenes.jsonl").read_text().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["eval-place", "--scenes", "0"], "--scenes must be at least 1"),
+        (["eval-place", "--weights", "/no/such/model"], "no place weights"),
+        (["train", "place", "--data", "/no/such/data"], "no data folder"),
+        (["eval", "--placer", "magic", "--episodes", "1"], "unknown placer"),
+        (["eval", "--placer", "learned", "--segmenter", "learned", "--episodes", "1"], "needs instance masks"),
+    ],
+)
+def test_bad_place_input_is_one_line(argv, message, capsys, tmp_path, monkeypatch):
+    import declutter.agents.placers.learned as learned
+
+    if "--weights" not in argv and argv[0] != "train":  # pretend weights are shipped: the check under test comes after
+        fake = tmp_path / "w"
+        fake.mkdir()
+        (fake / "model.safetensors").write_bytes(b"")
+        monkeypatch.setattr(learned, "DEFAULT_WEIGHTS", fake)
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1

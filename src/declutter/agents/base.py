@@ -101,14 +101,20 @@ class ModularAgent(Agent):
             for obj in candidates:
                 action = self.grasper.plan(obs, obj, allow_push=True)
                 if action is not None:
-                    return action
+                    return self._grasping(obs, obj, action)
             return Action("done", info={"why": "nothing left to do" if not candidates else "no feasible action"})
         for obj in candidates:
             action = self.grasper.plan(obs, obj)
             if action is not None and action.primitive == "grasp":
-                return action
+                return self._grasping(obs, obj, action)
         for obj in candidates:  # nothing graspable: push the most urgent object loose
             action = self.grasper.plan(obs, obj, allow_push=True)
             if action is not None:
                 return action
         return Action("done", info={"why": "nothing left to do" if not candidates else "no feasible action"})
+
+    def _grasping(self, obs: Observation, obj, action: Action) -> Action:
+        """A placer that works from pixels remembers what the robot saw as it grasped."""
+        if action.primitive == "grasp" and hasattr(self.placer, "observe_grasp"):
+            self.placer.observe_grasp(obs, obj, action)
+        return action

@@ -13,6 +13,7 @@ from declutter.agents.base import Agent
 
 AGENTS = ("oracle",)
 GRASPERS = ("oracle", "learned", "heuristic")
+PLACERS = ("oracle", "learned")
 
 
 def resolve_parts(sequencer: str | None, segmenter: str | None, matcher: str | None) -> tuple[str, str, str]:
@@ -30,7 +31,7 @@ def resolve_parts(sequencer: str | None, segmenter: str | None, matcher: str | N
     return seq, seg, match
 
 
-def agent_label(name: str, sequencer=None, segmenter=None, matcher=None, grasper=None) -> str:
+def agent_label(name: str, sequencer=None, segmenter=None, matcher=None, grasper=None, placer=None) -> str:
     """The name records carry: ``oracle``, ``oracle+exact-ged``, ``oracle+exact-ged+seg-learned``..."""
     label = name
     if sequencer is not None:
@@ -41,7 +42,28 @@ def agent_label(name: str, sequencer=None, segmenter=None, matcher=None, grasper
         label += f"+match-{matcher}"
     if grasper not in (None, "oracle"):
         label += f"+grasp-{grasper}"
+    if placer not in (None, "oracle"):
+        label += f"+place-{placer}"
     return label
+
+
+def _masks(sequencer):
+    from declutter.agents.graspers.masks import OracleBodyMasks, SequencerInstanceMasks
+
+    return OracleBodyMasks() if sequencer is None else SequencerInstanceMasks(sequencer)
+
+
+def make_placer(name: str, sequencer=None, weights=None):
+    """A placer part; the learned one takes the grasped object's mask like a pixel grasper."""
+    if name not in PLACERS:
+        raise ValueError(f"unknown placer {name!r}; choose from {', '.join(PLACERS)}")
+    if name == "oracle":
+        from declutter.agents.oracle.placer import OraclePlacer
+
+        return OraclePlacer()
+    from declutter.agents.placers.learned import LearnedPlacer
+
+    return LearnedPlacer.from_pretrained(_masks(sequencer), weights)
 
 
 def make_grasper(name: str, sequencer=None, weights=None):
@@ -53,9 +75,7 @@ def make_grasper(name: str, sequencer=None, weights=None):
         from declutter.agents.oracle.parts import OracleGrasper
 
         return OracleGrasper()
-    from declutter.agents.graspers.masks import OracleBodyMasks, SequencerInstanceMasks
-
-    masks = OracleBodyMasks() if sequencer is None else SequencerInstanceMasks(sequencer)
+    masks = _masks(sequencer)
     if name == "heuristic":
         from declutter.agents.graspers.heuristic import HeuristicGrasper
 
@@ -71,6 +91,7 @@ def make_agent(
     segmenter: str | None = None,
     matcher: str | None = None,
     grasper: str | None = None,
+    placer: str | None = None,
 ) -> Agent:
     if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(AGENTS)}")
@@ -100,15 +121,16 @@ def make_agent(
 
 
 def describe_parts(
-    name: str, sequencer: str | None = None, segmenter: str | None = None, matcher=None, grasper=None
+    name: str, sequencer: str | None = None, segmenter: str | None = None, matcher=None, grasper=None, placer=None
 ) -> dict:
     """Which implementation each part runs and which parts read ground truth, for reports."""
     if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(AGENTS)}")
     seq, seg, match = resolve_parts(sequencer, segmenter, matcher)
     grasp = grasper or "oracle"
-    parts = {"segmenter": seg, "matcher": match, "sequencer": seq, "grasper": grasp, "placer": "oracle"}
-    if grasp != "oracle":  # a pixel grasper's target mask: the simulator's, or the sequencer's segmentation
-        parts["grasp_target_mask"] = "oracle (simulator mask)" if seq == "oracle" else f"segmenter {seg}"
+    place = placer or "oracle"
+    parts = {"segmenter": seg, "matcher": match, "sequencer": seq, "grasper": grasp, "placer": place}
+    if grasp != "oracle" or place != "oracle":  # a pixel part's object mask: the simulator's, or the segmenter's
+        parts["object_masks"] = "oracle (simulator mask)" if seq == "oracle" else f"segmenter {seg}"
     parts["ground_truth"] = sorted(k for k, v in parts.items() if v.startswith("oracle") or v.startswith("none"))
     return parts

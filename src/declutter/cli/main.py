@@ -82,6 +82,18 @@ def _check_grasper(name: str | None) -> None:
             raise CliError(f"no push/grasp weights in {DEFAULT_WEIGHTS}: train them with `declutter train push-grasp`")
 
 
+def _check_placer(name: str | None) -> None:
+    from declutter.agents.registry import PLACERS
+
+    if name is not None and name not in PLACERS:
+        raise CliError(f"unknown placer {name!r}; choose from {', '.join(PLACERS)}")
+    if name == "learned":
+        from declutter.agents.placers.learned import DEFAULT_WEIGHTS
+
+        if not (DEFAULT_WEIGHTS / "model.safetensors").is_file():
+            raise CliError(f"no place weights in {DEFAULT_WEIGHTS}: train them with `declutter train place`")
+
+
 def cmd_eval(args) -> None:
     from declutter.evaluation.runner import dumps, evaluate, table2_markdown
 
@@ -94,6 +106,9 @@ def cmd_eval(args) -> None:
     _check_sequencer(args.sequencer)
     _check_perception(args.sequencer, args.segmenter, args.matcher)
     _check_grasper(args.grasper)
+    _check_placer(args.placer)
+    if args.placer == "learned" and args.segmenter not in (None, "oracle") and args.grasper in (None, "oracle"):
+        raise CliError("the learned placer needs instance masks: with a learned segmenter, use a pixel grasper too")
     out = _writable_dir(args.out)
     summaries = []
     for s in settings:
@@ -111,6 +126,7 @@ def cmd_eval(args) -> None:
                 segmenter=args.segmenter,
                 matcher=args.matcher,
                 grasper=args.grasper,
+                placer=args.placer,
             )
         )
         print(dumps(summaries[-1], indent=2))
@@ -170,8 +186,14 @@ def cmd_train(args) -> None:
         from declutter.cli.grasping import cmd_train_push_grasp
 
         return cmd_train_push_grasp(args)
+    if args.part == "place":
+        from declutter.cli.placing import cmd_train_place
+
+        return cmd_train_place(args)
     if args.part != "sequencer":
-        raise CliError(f"unknown part {args.part!r}; trainable here: sequencer, segmentation, matcher, push-grasp")
+        raise CliError(
+            f"unknown part {args.part!r}; trainable here: sequencer, segmentation, matcher, push-grasp, place"
+        )
     from declutter.training.graph_pairs import generate
     from declutter.training.sequencer import SequencerTrainConfig, train_sequencer
 
@@ -257,6 +279,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--grasper", default=None, help="oracle (default), learned (push/grasp Q-network) or heuristic (depth only)"
     )
+    ev.add_argument("--placer", default=None, help="oracle (default) or learned (PlaceNet template matching)")
     ev.set_defaults(fn=cmd_eval)
     demo = sub.add_parser("demo", help="one episode with an animation, goal and final images")
     demo.add_argument("--setting", default="rot-sel", choices=list(SETTINGS))
@@ -276,12 +299,14 @@ def build_parser() -> argparse.ArgumentParser:
     gr.add_argument("--out", default="runs/graphs")
     gr.set_defaults(fn=cmd_graph)
     tr = sub.add_parser("train", help="train a learned part (resumable)")
-    tr.add_argument("part", help="sequencer, segmentation, matcher or push-grasp")
+    tr.add_argument("part", help="sequencer, segmentation, matcher, push-grasp or place")
     tr.add_argument("--scenes", type=int, default=600, help="simulated scenes of graph pairs (train objects)")
     tr.add_argument("--epochs", type=int, default=150)
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--out", default=None, help="default: runs/<part>")
-    tr.add_argument("--data", default="runs/perception/data", help="segmentation, matcher: `declutter data` folder")
+    tr.add_argument(
+        "--data", default="runs/perception/data", help="segmentation, matcher, place: `declutter data` folder"
+    )
     tr.add_argument("--iterations", type=int, default=None, help="segmentation, matcher, push-grasp: iterations")
     tr.add_argument("--threads", type=int, default=2, help="segmentation, matcher, push-grasp: torch CPU threads")
     tr.add_argument("--objects", default="train", help="push-grasp: objects of the training piles")
@@ -316,10 +341,11 @@ def build_parser() -> argparse.ArgumentParser:
     bs.add_argument("--sequencers", default="simgnn,exact-ged")
     bs.add_argument("--out", default="runs/sequencing")
     bs.set_defaults(fn=cmd_bench_sequencer)
-    from declutter.cli import grasping, perception
+    from declutter.cli import grasping, perception, placing
 
     perception.register(sub)
     grasping.register(sub)
+    placing.register(sub)
     return parser
 
 

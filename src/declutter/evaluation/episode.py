@@ -38,6 +38,7 @@ class EpisodeJob:
     segmenter: str | None = None
     matcher: str | None = None
     grasper: str | None = None
+    placer: str | None = None
 
 
 def observe(

@@ -202,7 +202,7 @@ def eval_grasp(
         objects=objects,
         max_actions=max_actions,
         weights=weights,
-        parts={"grasper": parts["grasper"], "grasp_target_mask": parts.get("grasp_target_mask", "oracle")},
+        parts={"grasper": parts["grasper"], "object_masks": parts.get("object_masks", "oracle")},
         written=time.strftime("%Y-%m-%dT%H:%M:%S"),
     )
     atomic_write(out / "summary.json", dumps(summary, indent=2) + "\n")

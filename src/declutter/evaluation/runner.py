@@ -23,9 +23,9 @@ _WORKER: dict = {}  # per-process simulator cache of a worker (never shared acro
 def _run_job(job: EpisodeJob) -> dict:
     if "world" not in _WORKER:
         _WORKER["world"] = World()
-    key = (job.agent, job.sequencer, job.segmenter, job.matcher, job.grasper, job.objects)
+    key = (job.agent, job.sequencer, job.segmenter, job.matcher, job.grasper, job.placer, job.objects)
     if _WORKER.get("key") != key:
-        agent = make_agent(job.agent, job.sequencer, job.segmenter, job.matcher, job.grasper)
+        agent = make_agent(job.agent, job.sequencer, job.segmenter, job.matcher, job.grasper, job.placer)
         _WORKER.update(key=key, agent=agent, pool=resolve_objects(job.objects))
     try:
         return run_episode(_WORKER["world"], _WORKER["agent"], job.setting, _WORKER["pool"], job.seed, job.index)
@@ -35,7 +35,7 @@ def _run_job(job: EpisodeJob) -> dict:
             "setting": job.setting.name,
             "seed": job.seed,
             "episode": job.index,
-            "agent": agent_label(job.agent, job.sequencer, job.segmenter, job.matcher, job.grasper),
+            "agent": agent_label(job.agent, job.sequencer, job.segmenter, job.matcher, job.grasper, job.placer),
             "completed": False,
             "failure": "error",
             "detail": f"{type(exc).__name__}: {exc}",
@@ -113,11 +113,12 @@ def evaluate(
     segmenter: str | None = None,
     matcher: str | None = None,
     grasper: str | None = None,
+    placer: str | None = None,
 ) -> dict:
     """Run (or finish) ``episodes`` episodes of one setting into ``out``; returns the summary."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
-    name = agent_label(agent, sequencer, segmenter, matcher, grasper)
+    name = agent_label(agent, sequencer, segmenter, matcher, grasper, placer)
     existing = [
         r
         for r in read_episodes(path)
@@ -127,7 +128,7 @@ def evaluate(
     # Rewrite the file without any torn last line before appending.
     atomic_write(path, "".join(dumps(r) + "\n" for r in read_episodes(path)))
     jobs = [
-        EpisodeJob(setting, seed, i, agent, objects, sequencer, segmenter, matcher, grasper)
+        EpisodeJob(setting, seed, i, agent, objects, sequencer, segmenter, matcher, grasper, placer)
         for i in range(episodes)
         if i not in done
     ]
@@ -148,7 +149,11 @@ def evaluate(
     finally:
         executor.close()
     records = sorted((r for r in records if r["episode"] < episodes), key=lambda r: r["episode"])
-    parts = {"agent": agent, "objects": objects, **describe_parts(agent, sequencer, segmenter, matcher, grasper)}
+    parts = {
+        "agent": agent,
+        "objects": objects,
+        **describe_parts(agent, sequencer, segmenter, matcher, grasper, placer),
+    }
     summary = summarize(records, setting.name, name, parts)
     summary.update(seed=seed, objects=objects, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
     atomic_write(out / "summary.json", dumps(summary, indent=2) + "\n")

@@ -133,7 +133,7 @@ class PushGraspTrainer:
         self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
         self.rng = np.random.default_rng(cfg.seed)
         self.history: dict[str, list] = {k: [] for k in HISTORY}
-        self.pile_index, self.log_rows = 0, []
+        self.pile_index, self.log_rows, self.elapsed = 0, [], 0.0
         self.replay = PrioritizedReplay(cfg.replay_capacity, model_cfg.grid, cfg.priority_alpha)
         if meta is not None:
             self.net.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
@@ -141,6 +141,7 @@ class PushGraspTrainer:
             self.replay = PrioritizedReplay.from_state(tensors, meta["replay"], cfg.priority_alpha)
             self.rng.bit_generator.state = meta["rng"]
             self.pile_index, self.log_rows, self.history = meta["pile_index"], meta["log_rows"], meta["history"]
+            self.elapsed = float(meta.get("elapsed_s", 0.0))
         self.world = World()
         self.pool = resolve_objects(cfg.objects)
 
@@ -156,6 +157,7 @@ class PushGraspTrainer:
             "rng": self.rng.bit_generator.state,
             "history": {k: v[-self.cfg.window :] for k, v in self.history.items()},
             "log_rows": self.log_rows,
+            "elapsed_s": self._seconds(),
             "model_config": self.net.config.to_dict(),
             "train_config": self.cfg.to_dict(),
             "optimizer": opt_meta,
@@ -213,6 +215,7 @@ class PushGraspTrainer:
         writer = _tensorboard(self.out / "tensorboard")
         bar = tqdm(total=cfg.iterations, initial=self.iteration, desc="push-grasp", disable=not progress)
         last_ckpt, t0 = self.iteration, time.time()
+        self._t0 = t0
         self._stop_at = None if stop_after is None else self.iteration + stop_after
         while self.iteration < cfg.iterations:
             if self.iteration - last_ckpt >= cfg.checkpoint_every:
@@ -306,6 +309,10 @@ class PushGraspTrainer:
             nxt.ok = False
         return nxt
 
+    def _seconds(self) -> float:
+        """Training wall time over every run so far (up to the checkpoint this run resumed from)."""
+        return self.elapsed + (time.time() - self._t0 if hasattr(self, "_t0") else 0.0)
+
     def _record(self, **values) -> None:
         for k, v in values.items():
             self.history[k] = (self.history[k] + [v])[-self.cfg.window :]
@@ -325,7 +332,7 @@ class PushGraspTrainer:
             "loss": mean(h["losses"][-n:]),
             "q_mean": mean(h["qs"][-n:]),
             "epsilon": round(self.cfg.epsilon(self.iteration), 4),
-            "seconds": round(time.time() - t0, 1),
+            "seconds": round(self._seconds(), 1),
         }
         self.log_rows.append(row)
         if writer is not None:

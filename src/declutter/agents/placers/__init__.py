@@ -1,0 +1,1 @@
+"""Placers that act from pixels: the learned template-matching placer."""

@@ -1,0 +1,69 @@
+"""The learned placer part: PlaceNet template matching between the grasp-time view and the
+goal image (paper §3.2), with buffers for taken goals and the bin for non-targets.
+
+It needs what the robot saw when it grasped (the agent tells it, see ``observe_grasp``):
+at place time the object is in the hand, out of the camera's view.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from declutter.agents.base import Action, Observation, Placer
+from declutter.agents.graspers.masks import MaskSource, TargetView, target_view
+from declutter.policies.place.policy import PlacePolicy
+from declutter.simulation.heightmap import project_heightmap
+
+DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
+
+
+class LearnedPlacer(Placer):
+    name = "learned"
+    needs_images = True
+
+    def __init__(self, policy: PlacePolicy, masks: MaskSource):
+        self.policy, self.masks = policy, masks
+        self.uses_ground_truth = masks.uses_ground_truth
+        self.last: dict = {}
+
+    @classmethod
+    def from_pretrained(cls, masks: MaskSource, weights: str | Path | None = None) -> LearnedPlacer:
+        return cls(PlacePolicy.from_pretrained(Path(weights) if weights else DEFAULT_WEIGHTS), masks)
+
+    def reset(self, ground_truth=None) -> None:
+        self.masks.reset(ground_truth)
+        self._grasp: tuple[TargetView, Action] | None = None
+        self._goal: tuple | None = None
+        self._tries = 0
+
+    def observe_grasp(self, obs: Observation, obj, action: Action) -> None:
+        """The view and grasp the next place starts from (called by the agent as it grasps)."""
+        self._grasp = (target_view(obs, self.masks.image_mask(obs, obj), self.policy.workspace), action)
+        self._tries = 0
+
+    def _goal_view(self, obs: Observation):
+        if self._goal is None or self._goal[0] is not obs.goal_depth:
+            color, height = project_heightmap(
+                obs.goal_rgb, obs.goal_depth, obs.intrinsics, obs.extrinsics, self.policy.workspace
+            )
+            self._goal = (obs.goal_depth, color, height)
+        return self._goal[1], self._goal[2]
+
+    def plan(self, obs: Observation) -> Action:
+        if self._grasp is None or obs.rgb is None:
+            return Action("place_in_bin", info={"why": "no grasp view"})
+        view, grasp = self._grasp
+        self._tries += 1
+        if self._tries > 2:  # two places could not be executed: give up on this object
+            return Action("place_in_bin", info={"why": "place failed twice"})
+        goal_color, goal_height = self._goal_view(obs)
+        _, now_height = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, self.policy.workspace)
+        d = self.policy.decide(
+            goal_color, goal_height, view.color, view.height, view.mask, (grasp.x, grasp.y), grasp.yaw, now_height
+        )
+        if self._tries == 2 and d.to == "goal":  # the goal pose was out of reach: try a buffer
+            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp.yaw, now_height, goal_height)
+        self.last = d.to_dict()
+        if d.to == "bin":
+            return Action("place_in_bin", info={"score": d.score, "none_logit": d.none_logit})
+        return Action("place", d.x, d.y, d.yaw, info={"to": d.to, "turn": d.turn, "score": d.score})

@@ -1,0 +1,180 @@
+"""Deciding a place from PlaceNet's match scores: the goal, a buffer, or the bin.
+
+1. The template (current features at the grasp, masked to the object) is matched against the
+   goal features at ``inference_rotations`` turns. If no match beats the learned none logit,
+   the object is a non-target: the bin.
+2. An occupancy term, the number of the object's template cells that would land on something
+   standing in the scene now, is subtracted (``occupancy_weight`` per cell); rotations the
+   wrist cannot turn to are ruled out.
+3. If the best match lands on occupied cells, its goal is taken (a swap): the object goes to a
+   buffer, the free cell nearest to where it was grasped that covers nothing standing now and
+   no object's goal, unturned.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from declutter.policies.place.configuration import PlaceConfig
+from declutter.policies.place.modeling import PlaceNet, correlate, turn
+from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled
+from declutter.simulation.heightmap import WorkspaceConfig
+from declutter.simulation.robot import Panda
+
+OCCUPIED_HEIGHT = 0.01  # m
+GOAL_TAKEN_CELLS = 6  # network cells of the object on something standing: its goal is taken
+BUFFER_MARGIN = 2  # cells kept free around a buffer placement
+
+
+@dataclass
+class PlaceDecision:
+    to: str  # goal | buffer | bin
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0  # gripper closing-axis yaw at release
+    turn: float = 0.0  # how far the object is turned (rad)
+    score: float = math.nan
+    none_logit: float = math.nan
+    overlap: float = 0.0
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def goal_input(color: np.ndarray, height: np.ndarray, cfg: PlaceConfig) -> torch.Tensor:
+    """(1, 4, grid, grid): the goal heightmap's colour and height (no mask)."""
+    dummy = np.ones(height.shape, dtype=bool)
+    return network_input(color, height, dummy, _as_grasp_cfg(cfg))[:, :4]
+
+
+def current_input(color: np.ndarray, height: np.ndarray, mask: np.ndarray, cfg: PlaceConfig) -> torch.Tensor:
+    """(1, 5, grid, grid): the current heightmap and the grasped object's mask."""
+    return network_input(color, height, mask, _as_grasp_cfg(cfg))
+
+
+def _as_grasp_cfg(cfg: PlaceConfig):
+    from declutter.policies.push_grasp.configuration import PushGraspConfig
+
+    return PushGraspConfig(input_stride=cfg.input_stride, grid=cfg.grid, height_scale=cfg.height_scale, trunk="tiny")
+
+
+def wrist_yaw(grasp_yaw: float, turn_by: float) -> float | None:
+    """The closing-axis yaw that turns the held object by ``turn_by``, inside the wrist window."""
+    for k in (0, 1, -1, 2, -2):
+        y = grasp_yaw + turn_by + 2 * math.pi * k
+        if Panda.wrist_can_turn_to(y):
+            return y
+    return None
+
+
+class PlacePolicy:
+    def __init__(self, net: PlaceNet, workspace: WorkspaceConfig | None = None):
+        self.net = net.eval()
+        self.cfg = net.config
+        self.workspace = workspace or WorkspaceConfig()
+        self._goal_cache: tuple = (None, None, None)
+
+    @classmethod
+    def from_pretrained(cls, folder: str | Path, workspace: WorkspaceConfig | None = None) -> PlacePolicy:
+        return cls(PlaceNet.from_pretrained(folder), workspace)
+
+    def cell(self, x: float, y: float) -> tuple[int, int]:
+        b, step = self.workspace.bounds, self.workspace.pixel_size * self.cfg.input_stride
+        n = self.cfg.grid - 1
+        return int(np.clip((x - b[0, 0]) // step, 0, n)), int(np.clip((y - b[1, 0]) // step, 0, n))
+
+    def _goal(self, goal_color: np.ndarray, goal_height: np.ndarray):
+        key = hash(goal_height.tobytes())  # the goal stays put all episode: encode it once
+        if self._goal_cache[0] != key:
+            feats = self.net.goal_features(goal_input(goal_color, goal_height, self.cfg))
+            occupied = pooled(goal_height > OCCUPIED_HEIGHT, self.cfg.input_stride)
+            self._goal_cache = (key, feats, occupied)
+        return self._goal_cache[1], self._goal_cache[2]
+
+    @torch.no_grad()
+    def decide(
+        self,
+        goal_color: np.ndarray,
+        goal_height: np.ndarray,
+        grasp_color: np.ndarray,
+        grasp_height: np.ndarray,
+        grasp_mask: np.ndarray,
+        grasp_xy: tuple[float, float],
+        grasp_yaw: float,
+        now_height: np.ndarray,
+    ) -> PlaceDecision:
+        """Where the object grasped at ``grasp_xy`` (seen then as ``grasp_*``) goes now."""
+        cfg = self.cfg
+        goal_feats, goal_occupied = self._goal(goal_color, goal_height)
+        row, col = self.cell(*grasp_xy)
+        current = current_input(grasp_color, grasp_height, grasp_mask, cfg)
+        template = self.net.template(current, row, col)
+        angles = torch.tensor(cfg.angles(cfg.inference_rotations), dtype=torch.float32)
+        logits = self.net.scores(goal_feats, template, angles).numpy()
+        none = float(self.net.none_logit)
+        if logits.max() < none:
+            return PlaceDecision("bin", score=float(logits.max()), none_logit=none)
+        # The object's own cells, turned like the template, against what stands there now.
+        footprint = self._footprints(current, row, col, angles)
+        now = self._occupied(now_height)
+        overlap = correlate(now[None], footprint[:, None]).numpy()
+        yaws = [wrist_yaw(grasp_yaw, float(a)) for a in angles]
+        feasible = np.array([y is not None for y in yaws])
+        logits = np.where(feasible[:, None, None], logits, -np.inf)
+        r, i, j = np.unravel_index(int(np.argmax(logits)), logits.shape)
+        if overlap[r, i, j] >= GOAL_TAKEN_CELLS:
+            return self._buffer(footprint, now, goal_occupied, grasp_xy, grasp_yaw, float(logits[r, i, j]), none)
+        score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
+        win = np.full_like(score, -np.inf)
+        win[r, max(i - 2, 0) : i + 3, max(j - 2, 0) : j + 3] = score[r, max(i - 2, 0) : i + 3, max(j - 2, 0) : j + 3]
+        _, i, j = np.unravel_index(int(np.argmax(win)), win.shape)
+        x, y = cell_to_world(i, j, self.workspace, cfg.input_stride)
+        return PlaceDecision(
+            "goal", x, y, yaws[r], float(angles[r]), float(logits[r, i, j]), none, float(overlap[r, i, j])
+        )
+
+    def _footprints(self, current: torch.Tensor, row: int, col: int, angles: torch.Tensor) -> torch.Tensor:
+        """(R, crop, crop) 0/1: the grasped object's cells around the grasp, turned by each angle."""
+        n, h = self.cfg.crop, self.cfg.crop // 2
+        mask = torch.nn.functional.pad(current[0, 4:5], (h, h, h, h))[:, row : row + n, col : col + n]
+        return (turn(mask, angles)[:, 0] > 0.5).float()
+
+    def _occupied(self, height: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(pooled(height > OCCUPIED_HEIGHT, self.cfg.input_stride).astype(np.float32))
+
+    @torch.no_grad()
+    def decide_buffer(self, view, grasp_xy, grasp_yaw: float, now_height: np.ndarray, goal_height: np.ndarray):
+        """A buffer place for the object seen in ``view`` (colour, height, mask at grasp time)."""
+        row, col = self.cell(*grasp_xy)
+        current = current_input(view.color, view.height, view.mask, self.cfg)
+        footprint = self._footprints(current, row, col, torch.zeros(1))
+        goal_occupied = pooled(goal_height > OCCUPIED_HEIGHT, self.cfg.input_stride)
+        return self._buffer(
+            footprint, self._occupied(now_height), goal_occupied, grasp_xy, grasp_yaw, math.nan, math.nan
+        )
+
+    def _buffer(self, footprint, now, goal_occupied, grasp_xy, grasp_yaw, score, none) -> PlaceDecision:
+        """Unturned, on free table that is no object's goal, nearest to the grasp."""
+        cfg = self.cfg
+        blocked = np.maximum(now.numpy(), goal_occupied.astype(np.float32))
+        blocked = torch.from_numpy(blocked)
+        blocked = torch.nn.functional.max_pool2d(blocked[None, None], 2 * BUFFER_MARGIN + 1, 1, BUFFER_MARGIN)[0, 0]
+        # Off the grid counts as blocked: pad with ones so the whole footprint stays inside.
+        edge = torch.ones(cfg.grid, cfg.grid)
+        edge[3:-3, 3:-3] = 0
+        hits = correlate(torch.maximum(blocked, edge)[None], footprint[:1, None])[0].numpy()
+        total = float(footprint[0].sum())
+        inside = correlate(torch.ones(1, cfg.grid, cfg.grid), footprint[:1, None])[0].numpy()
+        free = (hits < 0.5) & (inside > total - 0.5)
+        if not free.any():
+            return PlaceDecision("bin", score=score, none_logit=none)
+        cells = np.argwhere(free)
+        r0, c0 = self.cell(*grasp_xy)
+        i, j = cells[int(np.argmin((cells[:, 0] - r0) ** 2 + (cells[:, 1] - c0) ** 2))]
+        x, y = cell_to_world(int(i), int(j), self.workspace, cfg.input_stride)
+        return PlaceDecision("buffer", x, y, grasp_yaw, 0.0, score, none)

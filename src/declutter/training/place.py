@@ -1,0 +1,251 @@
+"""Training PlaceNet by cross-entropy against the goal cell and rotation (Transporter-style).
+
+Data are the perception scenes of ``declutter data segmentation`` (train objects only): both
+images, instance masks and the start and goal poses. Each example takes one object of one
+scene, projects both images (with fresh D415 depth noise) onto heightmaps, picks a grasp
+point on the object's start mask, and labels where that point lands when the object sits at
+its goal (the rigid motion from start to goal pose), at the rotation bins its symmetry allows.
+A non-target's label is the none logit. Resumable exactly: the example at iteration ``i``
+draws from ``default_rng([seed, i])``.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from declutter.perception.data import load_scene, scene_files, split_held_out
+from declutter.perception.depth_noise import add_depth_noise
+from declutter.policies.place.configuration import PlaceConfig
+from declutter.policies.place.modeling import PlaceNet
+from declutter.policies.place.policy import current_input, goal_input
+from declutter.policies.pretrained import JsonConfig
+from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
+from declutter.tasks.metrics import yaw_error_deg
+from declutter.training.checkpoint import load_training_state, save_training_state
+from declutter.training.loop import finish_training, resume_point, set_cosine_lr
+
+
+@dataclass(frozen=True)
+class PlaceTrainConfig(JsonConfig):
+    iterations: int = 3000
+    lr: float = 1e-3
+    weight_decay: float = 1e-5
+    seed: int = 0
+    target_fraction: float = 0.8  # examples that are targets, where the scene has both kinds
+    grasp_jitter: float = 0.01  # m: grasp points spread around the mask centroid
+    noise: bool = True
+    checkpoint_every: int = 100
+    validate_every: int = 250
+    val_examples: int = 60
+    threads: int = 2
+
+
+@dataclass
+class PlaceExample:
+    goal: torch.Tensor  # (1, 4, G, G)
+    current: torch.Tensor  # (1, 5, G, G)
+    row: int  # grasp cell
+    col: int
+    target: bool
+    label_row: int = -1  # where the grasp cell lands at the goal
+    label_col: int = -1
+    turn: float = 0.0  # goal yaw - start yaw
+    order: int = 1  # symmetry order (0: continuous)
+
+
+def _cell(ws: WorkspaceConfig, cfg: PlaceConfig, x: float, y: float) -> tuple[int, int] | None:
+    b, step = ws.bounds, ws.pixel_size * cfg.input_stride
+    r, c = int((x - b[0, 0]) // step), int((y - b[1, 0]) // step)
+    return (r, c) if 0 <= r < cfg.grid and 0 <= c < cfg.grid else None
+
+
+def make_example(path: Path, cfg: PlaceConfig, tc: PlaceTrainConfig, rng: np.random.Generator) -> PlaceExample | None:
+    """One labelled example from one scene file (None if the drawn object is not in view)."""
+    ws = WorkspaceConfig()
+    r = load_scene(path)
+    start_depth = add_depth_noise(r.start_depth, rng) if tc.noise else r.start_depth
+    goal_depth = add_depth_noise(r.goal_depth, rng) if tc.noise else r.goal_depth
+    color, height, labels = project_heightmap(
+        r.start_rgb, start_depth, r.intrinsics, r.extrinsics, ws, labels=r.start_seg.astype(np.int32)
+    )
+    g_color, g_height = project_heightmap(r.goal_rgb, goal_depth, r.intrinsics, r.extrinsics, ws)
+    targets = [k for k in range(len(r.names)) if r.is_target[k] and (labels == k).any()]
+    others = [k for k in range(len(r.names)) if not r.is_target[k] and (labels == k).any()]
+    pick_target = bool(targets) and (not others or rng.random() < tc.target_fraction)
+    pool = targets if pick_target else others
+    if not pool:
+        return None
+    k = pool[int(rng.integers(len(pool)))]
+    mask = labels == k
+    cells = np.argwhere(mask)
+    xy = np.stack(
+        [ws.bounds[0, 0] + (cells[:, 0] + 0.5) * ws.pixel_size, ws.bounds[1, 0] + (cells[:, 1] + 0.5) * ws.pixel_size],
+        1,
+    )
+    aim = xy.mean(axis=0) + rng.normal(0.0, tc.grasp_jitter, size=2)
+    g = xy[int(np.argmin(np.linalg.norm(xy - aim, axis=1)))]  # grasp points lie on the object
+    cell = _cell(ws, cfg, *g)
+    ex = PlaceExample(goal_input(g_color, g_height, cfg), current_input(color, height, mask, cfg), *cell, pick_target)
+    if not pick_target:
+        return ex
+    turn = float(r.goal_yaw[k] - r.start_yaw[k])
+    c, s = math.cos(turn), math.sin(turn)
+    d = g - r.start_xy[k]
+    landed = r.goal_xy[k] + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+    cell = _cell(ws, cfg, *landed)
+    if cell is None:
+        return None
+    ex.label_row, ex.label_col, ex.turn, ex.order = *cell, turn, int(r.symmetry_order[k])
+    return ex
+
+
+def rotation_target(turn: float, order: int, rotations: int) -> torch.Tensor:
+    """Probability over the rotation bins of a turn, spread over the turns symmetry makes equal
+    (order 0: any turn), each shared linearly between its two nearest bins."""
+    p = torch.zeros(rotations)
+    if order == 0:
+        return p + 1.0 / rotations
+    step = 2 * math.pi / rotations
+    for m in range(order):
+        a = ((turn + 2 * math.pi * m / order) % (2 * math.pi)) / step
+        lo = int(math.floor(a)) % rotations
+        f = a - math.floor(a)
+        p[lo] += (1 - f) / order
+        p[(lo + 1) % rotations] += f / order
+    return p
+
+
+def place_loss(net: PlaceNet, ex: PlaceExample) -> torch.Tensor:
+    cfg = net.config
+    angles = torch.tensor(cfg.angles(), dtype=torch.float32)
+    logits, none = net(ex.goal, ex.current, ex.row, ex.col, angles)
+    flat = torch.cat([logits.flatten(), none[None]])
+    logp = torch.log_softmax(flat, dim=0)
+    if not ex.target:
+        return -logp[-1]
+    p = rotation_target(ex.turn, ex.order, cfg.rotations)
+    g = cfg.grid
+    idx = torch.arange(cfg.rotations) * g * g + ex.label_row * g + ex.label_col
+    return -(p * logp[idx]).sum()
+
+
+@torch.no_grad()
+def validate(net: PlaceNet, examples: list[PlaceExample]) -> dict:
+    """Classification accuracy; for targets, landing error (cm) and rotation error (deg) of the
+    best match at the inference rotations."""
+    net.eval()
+    cfg = net.config
+    angles = torch.tensor(cfg.angles(cfg.inference_rotations), dtype=torch.float32)
+    step = WorkspaceConfig().pixel_size * cfg.input_stride
+    correct, pos, rot = 0, [], []
+    for ex in examples:
+        logits, none = net(ex.goal, ex.current, ex.row, ex.col, angles)
+        is_target = bool(logits.max() >= none)
+        correct += is_target == ex.target
+        if ex.target:
+            r, i, j = np.unravel_index(int(logits.argmax()), logits.shape)
+            pos.append(100 * step * math.hypot(i - ex.label_row, j - ex.label_col))
+            if ex.order != 0:
+                rot.append(yaw_error_deg(float(angles[r]), ex.turn, ex.order))
+    net.train()
+    return {
+        "val_classification": correct / max(len(examples), 1),
+        "val_position_cm": float(np.mean(pos)) if pos else math.nan,
+        "val_within_2cm": float(np.mean(np.array(pos) < 2.0)) if pos else math.nan,
+        "val_rotation_deg": float(np.mean(rot)) if rot else math.nan,
+    }
+
+
+def _examples(files, cfg, tc, seed, n) -> list[PlaceExample]:
+    out, i = [], 0
+    while len(out) < n and i < 4 * n:
+        rng = np.random.default_rng([seed, i])
+        ex = make_example(files[int(rng.integers(len(files)))], cfg, tc, rng)
+        if ex is not None:
+            out.append(ex)
+        i += 1
+    return out
+
+
+def train_place(
+    data: Path,
+    out: Path,
+    tc: PlaceTrainConfig | None = None,
+    model_cfg: PlaceConfig | None = None,
+    resume: bool = True,
+    progress: bool = True,
+    stop_after: int | None = None,
+) -> dict:
+    """Train (or resume) PlaceNet; checkpoint in ``out/checkpoint``, weights in ``out/model``."""
+    tc, mc = tc or PlaceTrainConfig(), model_cfg or PlaceConfig()
+    torch.set_num_threads(tc.threads)
+    train_files, val_files = split_held_out(scene_files(data))
+    ckpt = out / "checkpoint"
+    tensors, meta, start = resume_point(ckpt, resume, "iteration")
+    if meta is not None:
+        mc = PlaceConfig.from_dict(meta["config"])
+    torch.manual_seed(tc.seed)  # initialisation only
+    net = PlaceNet(mc)
+    opt = torch.optim.AdamW(net.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
+    if meta is not None:
+        load_training_state(ckpt, net, opt, tensors, meta)
+    val_set = _examples(val_files or train_files, mc, tc, tc.seed + 10_000, tc.val_examples)
+    out.mkdir(parents=True, exist_ok=True)
+    log_path = out / "log.csv"
+    fields = [
+        "iteration",
+        "loss",
+        "val_classification",
+        "val_position_cm",
+        "val_within_2cm",
+        "val_rotation_deg",
+        "seconds",
+    ]
+    if start == 0 or not log_path.exists():
+        log_path.write_text(",".join(fields) + "\n")
+    last = tc.iterations if stop_after is None else min(tc.iterations, start + stop_after)
+    val: dict = meta.get("val", {}) if meta else {}
+    losses: list[float] = []
+    t0 = time.time()
+    net.train()
+    bar = tqdm(range(start, last), desc="train place", disable=not progress, initial=start, total=tc.iterations)
+    for it in bar:
+        set_cosine_lr(opt, tc.lr, it, tc.iterations)
+        rng = np.random.default_rng([tc.seed, it])
+        ex = make_example(train_files[int(rng.integers(len(train_files)))], mc, tc, rng)
+        if ex is not None:
+            loss = place_loss(net, ex)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.detach()))
+        done = it + 1
+        validating = done % tc.validate_every == 0 or done == tc.iterations
+        if validating:
+            val = validate(net, val_set)
+        if validating or done % 25 == 0:
+            row = {"iteration": done, "loss": round(float(np.mean(losses[-25:])), 4) if losses else ""}
+            row.update({k: (round(val[k], 4) if validating else "") for k in fields[2:-1]})
+            row["seconds"] = round(time.time() - t0, 1)
+            with log_path.open("a", newline="") as f:
+                csv.DictWriter(f, fieldnames=fields).writerow(row)
+            bar.set_postfix(loss=row["loss"])
+        if done % tc.checkpoint_every == 0 or done == last:
+            save_training_state(
+                ckpt,
+                net,
+                opt,
+                {"model": "place", "config": mc.to_dict(), "train": asdict(tc), "iteration": done, "val": val},
+            )
+    if last < tc.iterations:
+        return val
+    finish_training(out, net, {"train": asdict(tc), "val": val, "data": str(data)}, val, log_path, "PlaceNet training")
+    return val

@@ -1,0 +1,93 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from declutter.agents.graspers.masks import TargetView
+from declutter.policies.place import PlaceConfig, PlaceNet
+from declutter.policies.place.modeling import correlate, turn
+from declutter.policies.place.policy import PlacePolicy, wrist_yaw
+from declutter.simulation.robot import Panda
+from declutter.training.place import rotation_target
+
+TINY = PlaceConfig(features=4, widths=(4, 8), crop=21, inference_rotations=8)
+
+
+@pytest.mark.parametrize("centre", [(14, 24), (3, 3), (36, 37)])
+def test_correlation_peaks_where_the_template_was_cut(centre):
+    g = torch.randn(3, 40, 40, generator=torch.Generator().manual_seed(0))
+    r, c = centre
+    t = torch.nn.functional.pad(g, (4, 4, 4, 4))[:, r : r + 9, c : c + 9][None]  # centred on (r, c)
+    s = correlate(g, t)
+    assert divmod(int(s[0].argmax()), 40) == (r, c)
+
+
+def test_turning_a_template_turns_its_content_counterclockwise():
+    m = torch.zeros(1, 33, 33)
+    m[0, 16:30, 16] = 1  # a ray along +rows = world +x (yaw 0)
+    for k in (2, 4, 6):
+        a = 2 * math.pi * k / 16
+        out = turn(m, torch.tensor([a]))[0, 0]
+        assert out[round(16 + 10 * math.cos(a)), round(16 + 10 * math.sin(a))] > 0.9
+
+
+def test_rotation_targets_follow_symmetry():
+    p = rotation_target(0.0, 1, 16)
+    assert p[0] == pytest.approx(1.0) and p.sum() == pytest.approx(1.0)
+    p = rotation_target(math.pi / 16, 2, 16)  # half-way between bins 0 and 1, and again at pi
+    assert p[[0, 1, 8, 9]].tolist() == pytest.approx([0.25] * 4)
+    assert rotation_target(1.0, 0, 16).tolist() == pytest.approx([1 / 16] * 16)
+
+
+def test_wrist_yaw_stays_in_the_window():
+    for a in np.linspace(-math.pi, math.pi, 17):
+        y = wrist_yaw(math.pi / 2, float(a))
+        assert y is None or (
+            Panda.wrist_can_turn_to(y)
+            and math.isclose(math.remainder(y - math.pi / 2 - a, 2 * math.pi), 0, abs_tol=1e-9)
+        )
+
+
+def _block_scene():
+    color = np.full((256, 256, 3), 100, np.uint8)
+    height = np.zeros((256, 256), np.float32)
+    height[60:80, 60:100] = 0.04  # the object to place, 4 x 8 cm
+    mask = height > 0.01
+    goal_h = np.zeros_like(height)
+    goal_h[160:180, 150:190] = 0.04
+    return color, height, mask, goal_h
+
+
+def test_policy_sends_to_the_bin_goal_or_buffer():
+    color, height, mask, goal_h = _block_scene()
+    net = PlaceNet(TINY)
+    policy = PlacePolicy(net)
+    args = (color, goal_h, color, height, mask, (0.5 - 0.256 + 0.14, -0.256 + 0.16), math.pi / 2)
+    now = np.where(mask, 0.0, height)
+    with torch.no_grad():
+        net.none_logit.fill_(1e9)
+    assert policy.decide(*args, now).to == "bin"
+    with torch.no_grad():
+        net.none_logit.fill_(-1e9)
+    d = policy.decide(*args, now)
+    assert d.to in ("goal", "buffer") and Panda.wrist_can_turn_to(d.yaw)
+    # A buffer covers nothing standing now: with free table only in a strip along the near
+    # edge (x < 0.244 + 8 cm), the object (4 cm along x) goes there, unturned.
+    full = np.full_like(height, 0.05)
+    full[:40, :] = 0.0
+    b = policy.decide_buffer(TargetView(color, height, mask), args[5], args[6], full, goal_h)
+    assert b.to == "buffer" and b.x < 0.30 and b.yaw == args[6] and b.turn == 0.0
+
+
+def test_place_checkpoint_of_another_architecture_is_refused(tmp_path):
+    PlaceNet(TINY).save_pretrained(tmp_path / "m")
+    import json
+
+    meta = json.loads((tmp_path / "m" / "config.json").read_text())
+    meta["config"]["features"] = 8
+    (tmp_path / "m" / "config.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="do not fit the PlaceNet architecture"):
+        PlaceNet.from_pretrained(tmp_path / "m")
+    with pytest.raises(ValueError, match="crop must be odd"):
+        PlaceConfig(crop=20)
