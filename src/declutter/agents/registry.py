@@ -11,7 +11,15 @@ from __future__ import annotations
 
 from declutter.agents.base import Agent
 
-AGENTS = ("oracle",)
+AGENTS = ("oracle", "learned")
+# ``--agent learned``: every part learned from our own data; a part flag swaps one part back.
+LEARNED_PARTS = {
+    "sequencer": "simgnn",
+    "segmenter": "learned",
+    "matcher": "learned",
+    "grasper": "learned",
+    "placer": "learned",
+}
 GRASPERS = ("oracle", "learned", "heuristic")
 PLACERS = ("oracle", "learned")
 
@@ -98,26 +106,35 @@ def make_agent(
     from declutter.agents.base import ModularAgent
     from declutter.agents.oracle.parts import make_oracle_agent
 
+    label = agent_label(name, sequencer, segmenter, matcher, grasper, placer)
+    sequencer, segmenter, matcher, grasper, placer = _with_defaults(
+        name, sequencer, segmenter, matcher, grasper, placer
+    )
     agent = make_oracle_agent()
     seq, seg, match = resolve_parts(sequencer, segmenter, matcher)
     pixel_grasper = grasper not in (None, "oracle")
+    pixel_placer = placer not in (None, "oracle")
     if seq == "oracle":
-        if not pixel_grasper:
+        if not (pixel_grasper or pixel_placer):
             return agent
         part = agent.sequencer
-        grasp_part = make_grasper(grasper)
+        grasp_part = make_grasper(grasper) if pixel_grasper else agent.grasper
+        place_part = make_placer(placer) if pixel_placer else agent.placer
     else:
         from declutter.agents.oracle.instance_bridge import OracleBodyOfInstance
         from declutter.agents.sequencers.registry import make_sequencer
 
         part = make_sequencer(seq, segmenter=seg, matcher=match)
         grasp_part = make_grasper(grasper, sequencer=part) if pixel_grasper else agent.grasper
-        if (
-            seg != "oracle" and not pixel_grasper
-        ):  # the oracle grasper acts on bodies: it is told which body each instance shows
+        place_part = make_placer(placer, sequencer=part) if pixel_placer else agent.placer
+        if seg != "oracle" and not pixel_grasper:
+            # The oracle grasper acts on bodies: it is told which body each instance shows.
+            if pixel_placer:
+                raise ValueError(
+                    "the learned placer needs instance masks: pair it with a pixel grasper or oracle masks"
+                )
             part = OracleBodyOfInstance(part)
-    label = agent_label(name, sequencer, segmenter, matcher, grasper)
-    return ModularAgent(part, grasp_part, agent.placer, name=label)
+    return ModularAgent(part, grasp_part, place_part, name=label)
 
 
 def describe_parts(
@@ -126,6 +143,9 @@ def describe_parts(
     """Which implementation each part runs and which parts read ground truth, for reports."""
     if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(AGENTS)}")
+    sequencer, segmenter, matcher, grasper, placer = _with_defaults(
+        name, sequencer, segmenter, matcher, grasper, placer
+    )
     seq, seg, match = resolve_parts(sequencer, segmenter, matcher)
     grasp = grasper or "oracle"
     place = placer or "oracle"
@@ -134,3 +154,11 @@ def describe_parts(
         parts["object_masks"] = "oracle (simulator mask)" if seq == "oracle" else f"segmenter {seg}"
     parts["ground_truth"] = sorted(k for k, v in parts.items() if v.startswith("oracle") or v.startswith("none"))
     return parts
+
+
+def _with_defaults(name, sequencer, segmenter, matcher, grasper, placer) -> tuple:
+    """The parts that run: for ``learned``, the learned part wherever none is named."""
+    given = (sequencer, segmenter, matcher, grasper, placer)
+    if name != "learned":
+        return given
+    return tuple(v if v is not None else LEARNED_PARTS[k] for k, v in zip(LEARNED_PARTS, given))

@@ -107,8 +107,12 @@ def cmd_eval(args) -> None:
     _check_perception(args.sequencer, args.segmenter, args.matcher)
     _check_grasper(args.grasper)
     _check_placer(args.placer)
-    if args.placer == "learned" and args.segmenter not in (None, "oracle") and args.grasper in (None, "oracle"):
-        raise CliError("the learned placer needs instance masks: with a learned segmenter, use a pixel grasper too")
+    from declutter.agents.registry import make_agent
+
+    try:  # build the agent once here, so a combination of parts that cannot run fails before any episode
+        make_agent(args.agent, args.sequencer, args.segmenter, args.matcher, args.grasper, args.placer)
+    except (ValueError, FileNotFoundError) as exc:
+        raise CliError(str(exc)) from None
     out = _writable_dir(args.out)
     summaries = []
     for s in settings:
