@@ -52,9 +52,10 @@ def test_bad_place_input_is_one_line(argv, message, capsys, tmp_path, monkeypatc
     import declutter.agents.placers.learned as learned
 
     if "--weights" not in argv and argv[0] != "train":  # pretend weights are shipped: the check under test comes after
+        from declutter.policies.place import PlaceConfig, PlaceNet
+
         fake = tmp_path / "w"
-        fake.mkdir()
-        (fake / "model.safetensors").write_bytes(b"")
+        PlaceNet(PlaceConfig(features=4, widths=(4, 8), crop=21)).save_pretrained(fake)
         monkeypatch.setattr(learned, "DEFAULT_WEIGHTS", fake)
     assert main(argv + ["--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
