@@ -78,11 +78,48 @@ def _plot_clutter(results, path: Path) -> None:
     plt.close(fig)
 
 
+def _plot_steps(results, path: Path) -> None:
+    """The paper's Figure 4: planning steps against the number of objects, completed episodes,
+    with the planning-step lower bound of the same episodes dashed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for summary, records in results:
+        done = [r for r in records if r.get("completed") and "objects" in r]
+        sizes = sorted({r["objects"] for r in done})
+        if not sizes:
+            continue
+        steps = [
+            sum(r["planning_steps"] for r in done if r["objects"] == n) / sum(r["objects"] == n for r in done)
+            for n in sizes
+        ]
+        bound = [
+            sum(r["lower_bound"] for r in done if r["objects"] == n) / sum(r["objects"] == n for r in done)
+            for n in sizes
+        ]
+        (line,) = ax.plot(sizes, steps, marker="o", markersize=3, label=summary["setting"])
+        ax.plot(sizes, bound, linestyle="--", linewidth=0.8, color=line.get_color())
+    ax.set_xlabel("objects in the scene")
+    ax.set_ylabel("planning steps (dashed: lower bound)")
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def write_report(root: Path) -> dict[str, Path]:
     results = load_results(root)
-    paths = {"table": root / "table2.md", "completion": root / "completion.png", "clutter": root / "clutter.png"}
+    paths = {
+        "table": root / "table2.md",
+        "completion": root / "completion.png",
+        "clutter": root / "clutter.png",
+        "steps": root / "steps.png",
+    }
     atomic_write(paths["table"], table2_markdown([s for s, _ in results]))
-    for key, plot in (("completion", _plot_completion), ("clutter", _plot_clutter)):
+    for key, plot in (("completion", _plot_completion), ("clutter", _plot_clutter), ("steps", _plot_steps)):
         tmp = paths[key].with_name(f".{paths[key].name}.tmp.png")
         plot(results, tmp)
         tmp.replace(paths[key])
