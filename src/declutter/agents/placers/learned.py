@@ -13,6 +13,7 @@ from declutter.agents.base import Action, Observation, Placer
 from declutter.agents.graspers.masks import MaskSource, TargetView, target_view
 from declutter.policies.place.policy import PlacePolicy
 from declutter.simulation.heightmap import project_heightmap
+from declutter.simulation.primitives import normalize_grasp_yaw
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
 
@@ -53,16 +54,18 @@ class LearnedPlacer(Placer):
         if self._grasp is None or obs.rgb is None:
             return Action("place_in_bin", info={"why": "no grasp view"})
         view, grasp = self._grasp
+        # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
+        grasp_yaw = normalize_grasp_yaw(grasp.yaw)
         self._tries += 1
         if self._tries > 2:  # two places could not be executed: give up on this object
             return Action("place_in_bin", info={"why": "place failed twice"})
         goal_color, goal_height = self._goal_view(obs)
         _, now_height = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, self.policy.workspace)
         d = self.policy.decide(
-            goal_color, goal_height, view.color, view.height, view.mask, (grasp.x, grasp.y), grasp.yaw, now_height
+            goal_color, goal_height, view.color, view.height, view.mask, (grasp.x, grasp.y), grasp_yaw, now_height
         )
         if self._tries == 2 and d.to == "goal":  # the goal pose was out of reach: try a buffer
-            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp.yaw, now_height, goal_height)
+            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height)
         self.last = d.to_dict()
         if d.to == "bin":
             return Action("place_in_bin", info={"score": d.score, "none_logit": d.none_logit})
