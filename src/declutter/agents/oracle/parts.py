@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from declutter.agents.base import Action, Grasper, ModularAgent, Observation, Sequencer
-from declutter.agents.oracle.grasp_planner import plan_grasps
+from declutter.agents.oracle.grasp_planner import gripper_hits, plan_grasps
 from declutter.agents.oracle.ground_truth import GroundTruth
 from declutter.simulation.primitives import PUSH_LENGTH, push_reachable, reachable_from_above
 from declutter.simulation.robot import NEUTRAL_YAW, Panda
@@ -46,7 +46,9 @@ class OracleSequencer(_OraclePart, Sequencer):
         tall_movers = [b for b in movers + non_targets if height[b] > TALL]
         blockers = {t: gt.goal_blockers(t) for t in movers}
         free = sorted((t for t in movers if not blockers[t]), key=lambda t: height[t])
-        deferred = [t for t in free if self._beside_tall(t, tall_movers)]
+        deferred = [
+            t for t in free if self._beside_tall(t, tall_movers) or self._hand_would_hit(t, movers + non_targets)
+        ]
         free = [t for t in free if t not in deferred]
         blocking = {b for t in movers for b in blockers[t]}
         nt_blocking = [b for b in non_targets if b in blocking]
@@ -58,6 +60,17 @@ class OracleSequencer(_OraclePart, Sequencer):
         edges = blocking_edges(gt.world, gt.episode, movers)
         cyclic.sort(key=lambda t: -sum(1 for a, b in edges if b == t))
         return free + nt_blocking + nt_rest + deferred + cyclic
+
+    def _hand_would_hit(self, target: int, others: list[int]) -> bool:
+        """Whether, at every yaw, the open gripper lowered onto the target's goal would touch an
+        object that still has to move (it knocks it over or flings it out of reach)."""
+        goal = self.gt.episode.goal_poses[target]
+        near = [b for b in others if b != target and np.hypot(*(self.gt.world.pose(b)[0][:2] - (goal.x, goal.y))) < 0.2]
+        if not near:
+            return False
+        points = np.concatenate([self.gt.points(b) for b in near])
+        tip = 0.01
+        return all(gripper_hits(points, (goal.x, goal.y), k * math.pi / 8, 0.0, 0.0, tip) for k in range(8))
 
     def _beside_tall(self, target: int, tall_movers: list[int]) -> bool:
         goal = self.gt.episode.goal_poses[target]
