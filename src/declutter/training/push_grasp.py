@@ -29,7 +29,7 @@ from declutter.policies.pretrained import JsonConfig
 from declutter.policies.push_grasp.configuration import PushGraspConfig
 from declutter.policies.push_grasp.inputs import network_input
 from declutter.policies.push_grasp.modeling import PushGraspNet
-from declutter.policies.push_grasp.policy import PushGraspPolicy, action_masks
+from declutter.policies.push_grasp.policy import FailedGraspMemory, PushGraspPolicy, action_masks
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.primitives import Primitives
 from declutter.simulation.world import PhysicsBlowUp, World
@@ -64,18 +64,22 @@ class PushGraspTrainConfig(JsonConfig):
     actions_per_pile: int = 15
     lr: float = 1e-4
     weight_decay: float = 2e-5
-    gamma: float = 0.2  # VPG's future discount is 0.5; a small one keeps pushes tied to picks
+    # VPG's future discount is 0.5. With 0.2 the greedy policy got worse after ~800 iterations
+    # (max over 0.5 M noisy cells inflates the bootstrapped targets); 0 learns the immediate
+    # reward: a grasp's chance of holding the target, and whether a push moves things.
+    gamma: float = 0.0
     epsilon_start: float = 0.5
     epsilon_end: float = 0.1
     epsilon_decay: int = 2000  # iterations of linear decay
     replay_capacity: int = 2500
-    replay_samples: int = 2  # replayed experiences per iteration
+    replay_samples: int = 4  # replayed experiences per iteration
     priority_alpha: float = 0.6
     grasp_reward: float = 1.0
     push_reward: float = 0.5
     change_height: float = 0.01  # m: a heightmap cell changed by more than this moved
     change_cells: int = 300  # that many changed 2 mm cells make a push count (VPG's threshold)
     checkpoint_every: int = 100  # iterations; taken at the next pile boundary
+    snapshot_every: int = 500  # the policy at every this many iterations, kept in snapshots/
     log_every: int = 25
     window: int = 100  # grasps in the running success rate
     threads: int = 1
@@ -256,6 +260,7 @@ class PushGraspTrainer:
         except SceneRejected:
             return False
         prim = Primitives(self.world)
+        self.memory = FailedGraspMemory(self.net.config)
         obs = _Observation(self.world, task, self.policy)
         try:
             for _ in range(cfg.actions_per_pile):
@@ -271,7 +276,16 @@ class PushGraspTrainer:
 
     def _step(self, task: PickTask, prim: Primitives, obs: _Observation) -> _Observation:
         cfg = self.cfg
-        d = self.policy.decide(obs.color, obs.height, obs.mask, cfg.epsilon(self.iteration), self.rng, q=obs.q)
+        d = self.policy.decide(
+            obs.color,
+            obs.height,
+            obs.mask,
+            cfg.epsilon(self.iteration),
+            self.rng,
+            self.memory.excluded(task.target),
+            obs.q,
+        )
+        self.memory.grasped(task.target, d, obs.height)
         reward, terminal = 0.0, False
         if d.primitive == "grasp":
             result = prim.grasp(d.x, d.y, d.yaw, d.z)
@@ -292,6 +306,8 @@ class PushGraspTrainer:
             self._record(pushes=1)
         self.world.settle(max_steps=240)
         nxt = _Observation(self.world, task, self.policy) if task.target is not None else None
+        if nxt is not None:
+            self.memory.update(nxt.height, holding=False)  # a held object has left the scene
         if d.primitive == "push" and nxt is not None:
             changed = np.abs(nxt.height - obs.height) > cfg.change_height
             reward = cfg.push_reward if int(changed.sum()) > cfg.change_cells else 0.0
@@ -304,6 +320,10 @@ class PushGraspTrainer:
         loss = self.learn(obs.x, (head, d.rotation, d.row, d.col), label)
         self._record(losses=loss, qs=d.q)
         self.iteration += 1
+        if self.iteration % cfg.snapshot_every == 0:
+            self.net.save_pretrained(
+                self.out / "snapshots" / f"it{self.iteration:05d}", extra={"iterations": self.iteration}
+            )
         if nxt is None:
             nxt = obs
             nxt.ok = False

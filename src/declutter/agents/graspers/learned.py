@@ -9,15 +9,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 from declutter.agents.base import Action, Grasper, Observation
 from declutter.agents.graspers.masks import MaskSource, target_view
-from declutter.policies.push_grasp.policy import PushGraspPolicy
+from declutter.policies.push_grasp.policy import FailedGraspMemory, PushGraspPolicy
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "push_grasp"
-CHANGED_HEIGHT, CHANGED_CELLS = 0.01, 300  # the training's test for a changed scene
-EXCLUDE_RADIUS = 3  # network cells around a failed grasp not to try again
 
 
 class LearnedGrasper(Grasper):
@@ -37,34 +33,17 @@ class LearnedGrasper(Grasper):
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)
-        self._pending = None  # (object, decision, heightmap) of the last grasp
-        self._exclude: dict = {}
+        self.memory = FailedGraspMemory(self.policy.cfg)
 
     def plan(self, obs: Observation, obj, allow_push: bool = True) -> Action | None:
         view = target_view(obs, self.masks.image_mask(obs, obj), self.policy.workspace)
         if not view.mask.any():
             return None
-        self._remember_failure(obs, obj, view.height)
-        d = self.policy.decide(view.color, view.height, view.mask, exclude=self._exclude.get(obj))
+        self.memory.update(view.height, obs.holding)
+        d = self.policy.decide(view.color, view.height, view.mask, exclude=self.memory.excluded(obj))
         if d.primitive == "push" and not allow_push:
             return None
-        self._pending = (obj, d, view.height) if d.primitive == "grasp" else None
+        self.memory.grasped(obj, d, view.height)
         self.last = d.to_dict()
         info = {"object": obj, "q": d.q, "rotation": d.rotation}
         return Action(d.primitive, d.x, d.y, d.yaw, d.z, info=info)
-
-    def _remember_failure(self, obs: Observation, obj, height: np.ndarray) -> None:
-        if self._pending is None or obs.holding:
-            self._pending = None
-            return
-        prev_obj, d, prev_height = self._pending
-        self._pending = None
-        if int((np.abs(height - prev_height) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS:
-            self._exclude.pop(prev_obj, None)  # the scene moved: every grasp is worth a new look
-            return
-        cfg = self.policy.cfg
-        ex = self._exclude.setdefault(prev_obj, np.zeros((2, cfg.rotations, cfg.grid, cfg.grid), dtype=bool))
-        r = EXCLUDE_RADIUS
-        rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
-        for rot in (d.rotation, (d.rotation + cfg.rotations // 2) % cfg.rotations):
-            ex[1, rot, rows, cols] = True

@@ -132,3 +132,40 @@ class PushGraspPolicy:
         win = (slice(max(r0 - k, 0), r0 + k + 1), slice(max(c0 - k, 0), c0 + k + 1))
         cells = height[win][mask[win]]
         return float(cells.max()) if cells.size else float(height[win].max())
+
+
+CHANGED_HEIGHT, CHANGED_CELLS = 0.01, 300  # a heightmap changed this much shows a changed scene
+EXCLUDE_RADIUS = 3  # network cells around a failed grasp not to try again
+
+
+class FailedGraspMemory:
+    """Grasps that failed on a scene that has not changed since, per object, so the greedy
+    policy does not repeat them (what a robot that watches its own failures would do)."""
+
+    def __init__(self, cfg: PushGraspConfig):
+        self.cfg = cfg
+        self.exclude: dict = {}
+        self.pending: tuple | None = None  # (object, decision, heightmap) of the last grasp
+
+    def grasped(self, obj, d: Decision, height: np.ndarray) -> None:
+        self.pending = (obj, d, height) if d.primitive == "grasp" else None
+
+    def update(self, height: np.ndarray, holding: bool) -> None:
+        """Called with the next heightmap: was the last grasp a failure on an unchanged scene?"""
+        if self.pending is None:
+            return
+        obj, d, before = self.pending
+        self.pending = None
+        if holding:
+            return
+        if int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS:
+            self.exclude.pop(obj, None)  # the scene moved: every grasp is worth a new look
+            return
+        cfg, r = self.cfg, EXCLUDE_RADIUS
+        ex = self.exclude.setdefault(obj, np.zeros((2, cfg.rotations, cfg.grid, cfg.grid), dtype=bool))
+        rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
+        for rot in (d.rotation, (d.rotation + cfg.rotations // 2) % cfg.rotations):
+            ex[1, rot, rows, cols] = True
+
+    def excluded(self, obj) -> np.ndarray | None:
+        return self.exclude.get(obj)
