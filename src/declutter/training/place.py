@@ -35,7 +35,9 @@ from declutter.training.loop import finish_training, resume_point, set_cosine_lr
 
 @dataclass(frozen=True)
 class PlaceTrainConfig(JsonConfig):
-    iterations: int = 3000
+    iterations: int = 4000
+    objects_per_step: int = 4  # objects of one scene per step (its goal encoded once)
+    cache: bool = True  # project every scene once (clean) and augment the heightmaps instead
     lr: float = 1e-3
     weight_decay: float = 1e-5
     seed: int = 0
@@ -67,44 +69,106 @@ def _cell(ws: WorkspaceConfig, cfg: PlaceConfig, x: float, y: float) -> tuple[in
     return (r, c) if 0 <= r < cfg.grid and 0 <= c < cfg.grid else None
 
 
-def make_example(path: Path, cfg: PlaceConfig, tc: PlaceTrainConfig, rng: np.random.Generator) -> PlaceExample | None:
-    """One labelled example from one scene file (None if the drawn object is not in view)."""
+@dataclass
+class ProjectedScene:
+    """A perception scene on the workspace grid (2 mm): both heightmaps, the start's instances."""
+
+    color: np.ndarray
+    height: np.ndarray
+    labels: np.ndarray
+    goal_color: np.ndarray
+    goal_height: np.ndarray
+    is_target: np.ndarray
+    symmetry_order: np.ndarray
+    start_xy: np.ndarray
+    start_yaw: np.ndarray
+    goal_xy: np.ndarray
+    goal_yaw: np.ndarray
+
+
+def project_scene(path: Path, noise: bool, rng: np.random.Generator | None = None) -> ProjectedScene:
     ws = WorkspaceConfig()
     r = load_scene(path)
-    start_depth = add_depth_noise(r.start_depth, rng) if tc.noise else r.start_depth
-    goal_depth = add_depth_noise(r.goal_depth, rng) if tc.noise else r.goal_depth
+    start_depth = add_depth_noise(r.start_depth, rng) if noise else r.start_depth
+    goal_depth = add_depth_noise(r.goal_depth, rng) if noise else r.goal_depth
     color, height, labels = project_heightmap(
         r.start_rgb, start_depth, r.intrinsics, r.extrinsics, ws, labels=r.start_seg.astype(np.int32)
     )
     g_color, g_height = project_heightmap(r.goal_rgb, goal_depth, r.intrinsics, r.extrinsics, ws)
-    targets = [k for k in range(len(r.names)) if r.is_target[k] and (labels == k).any()]
-    others = [k for k in range(len(r.names)) if not r.is_target[k] and (labels == k).any()]
-    pick_target = bool(targets) and (not others or rng.random() < tc.target_fraction)
-    pool = targets if pick_target else others
-    if not pool:
-        return None
-    k = pool[int(rng.integers(len(pool)))]
-    mask = labels == k
-    cells = np.argwhere(mask)
-    xy = np.stack(
-        [ws.bounds[0, 0] + (cells[:, 0] + 0.5) * ws.pixel_size, ws.bounds[1, 0] + (cells[:, 1] + 0.5) * ws.pixel_size],
-        1,
+    return ProjectedScene(
+        color,
+        height.astype(np.float16),
+        labels.astype(np.int8),
+        g_color,
+        g_height.astype(np.float16),
+        r.is_target,
+        r.symmetry_order,
+        r.start_xy,
+        r.start_yaw,
+        r.goal_xy,
+        r.goal_yaw,
     )
-    aim = xy.mean(axis=0) + rng.normal(0.0, tc.grasp_jitter, size=2)
-    g = xy[int(np.argmin(np.linalg.norm(xy - aim, axis=1)))]  # grasp points lie on the object
-    cell = _cell(ws, cfg, *g)
-    ex = PlaceExample(goal_input(g_color, g_height, cfg), current_input(color, height, mask, cfg), *cell, pick_target)
-    if not pick_target:
-        return ex
-    turn = float(r.goal_yaw[k] - r.start_yaw[k])
-    c, s = math.cos(turn), math.sin(turn)
-    d = g - r.start_xy[k]
-    landed = r.goal_xy[k] + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
-    cell = _cell(ws, cfg, *landed)
-    if cell is None:
-        return None
-    ex.label_row, ex.label_col, ex.turn, ex.order = *cell, turn, int(r.symmetry_order[k])
-    return ex
+
+
+def _augment(height: np.ndarray, color: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Cheap stand-ins for fresh depth noise on a cached clean heightmap: height jitter on
+    objects, a colour gain."""
+    h = height.astype(np.float32)
+    on = h > 0.005
+    h = np.where(on, h + rng.normal(0.0, 0.002, size=h.shape).astype(np.float32), h)
+    gain = rng.uniform(0.85, 1.15) * rng.uniform(0.93, 1.07, size=3)
+    return np.clip(h, 0.0, None), np.clip(color * gain, 0, 255).astype(np.uint8)
+
+
+def scene_examples(
+    scene: ProjectedScene,
+    cfg: PlaceConfig,
+    tc: PlaceTrainConfig,
+    rng: np.random.Generator,
+    n: int = 1,
+    augment: bool = False,
+) -> list[PlaceExample]:
+    """Up to ``n`` labelled examples (objects) of one projected scene, sharing its goal input."""
+    ws = WorkspaceConfig()
+    labels = scene.labels.astype(np.int32)
+    height, color = scene.height.astype(np.float32), scene.color
+    g_height, g_color = scene.goal_height.astype(np.float32), scene.goal_color
+    if augment:
+        height, color = _augment(height, color, rng)
+        g_height, g_color = _augment(g_height, g_color, rng)
+    seen = set(np.unique(labels)) - {-1}
+    targets = [k for k in sorted(seen) if scene.is_target[k]]
+    others = [k for k in sorted(seen) if not scene.is_target[k]]
+    goal = goal_input(g_color, g_height, cfg)
+    out = []
+    for _ in range(n):
+        pick_target = bool(targets) and (not others or rng.random() < tc.target_fraction)
+        pool = targets if pick_target else others
+        if not pool:
+            break
+        k = pool[int(rng.integers(len(pool)))]
+        mask = labels == k
+        cells = np.argwhere(mask)
+        xy = ws.bounds[:, 0] + (cells + 0.5) * ws.pixel_size
+        aim = xy.mean(axis=0) + rng.normal(0.0, tc.grasp_jitter, size=2)
+        g = xy[int(np.argmin(np.linalg.norm(xy - aim, axis=1)))]  # grasp points lie on the object
+        ex = PlaceExample(goal, current_input(color, height, mask, cfg), *_cell(ws, cfg, *g), pick_target)
+        if pick_target:
+            turn = float(scene.goal_yaw[k] - scene.start_yaw[k])
+            c, s = math.cos(turn), math.sin(turn)
+            d = g - scene.start_xy[k]
+            cell = _cell(ws, cfg, *(scene.goal_xy[k] + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])))
+            if cell is None:
+                continue
+            ex.label_row, ex.label_col, ex.turn, ex.order = *cell, turn, int(scene.symmetry_order[k])
+        out.append(ex)
+    return out
+
+
+def make_example(path: Path, cfg: PlaceConfig, tc: PlaceTrainConfig, rng: np.random.Generator) -> PlaceExample | None:
+    """One labelled example from one scene file, with fresh depth noise (None if none fits)."""
+    ex = scene_examples(project_scene(path, tc.noise, rng), cfg, tc, rng)
+    return ex[0] if ex else None
 
 
 def rotation_target(turn: float, order: int, rotations: int) -> torch.Tensor:
@@ -198,6 +262,10 @@ def train_place(
     if meta is not None:
         load_training_state(ckpt, net, opt, tensors, meta)
     val_set = _examples(val_files or train_files, mc, tc, tc.seed + 10_000, tc.val_examples)
+    cached = None
+    if tc.cache:
+        files = tqdm(train_files, desc="projecting scenes", disable=not progress)
+        cached = [project_scene(f, noise=False) for f in files]
     out.mkdir(parents=True, exist_ok=True)
     log_path = out / "log.csv"
     fields = [
@@ -220,9 +288,11 @@ def train_place(
     for it in bar:
         set_cosine_lr(opt, tc.lr, it, tc.iterations)
         rng = np.random.default_rng([tc.seed, it])
-        ex = make_example(train_files[int(rng.integers(len(train_files)))], mc, tc, rng)
-        if ex is not None:
-            loss = place_loss(net, ex)
+        k = int(rng.integers(len(train_files)))
+        scene = cached[k] if cached is not None else project_scene(train_files[k], tc.noise, rng)
+        examples = scene_examples(scene, mc, tc, rng, tc.objects_per_step, augment=cached is not None)
+        if examples:
+            loss = torch.stack([place_loss(net, ex) for ex in examples]).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
