@@ -310,7 +310,9 @@ class PushGraspTrainer:
             self.memory.update(nxt.height, holding=False)  # a held object has left the scene
         if d.primitive == "push" and nxt is not None:
             changed = np.abs(nxt.height - obs.height) > cfg.change_height
-            reward = cfg.push_reward if int(changed.sum()) > cfg.change_cells else 0.0
+            # A push that shoves the target off the workspace earns nothing, however much it moved.
+            moved = int(changed.sum()) > cfg.change_cells and task.target_available()
+            reward = cfg.push_reward if moved else 0.0
             self._record(changes=int(reward > 0))
         if not terminal and nxt is not None and nxt.ok:
             label = reward + cfg.gamma * nxt.best_q(self.policy)

@@ -7,6 +7,7 @@ cannot free it); the action is the best cell over both.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -18,12 +19,13 @@ from declutter.policies.push_grasp.configuration import PushGraspConfig
 from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled
 from declutter.policies.push_grasp.modeling import PushGraspNet
 from declutter.simulation.heightmap import WorkspaceConfig
-from declutter.simulation.primitives import grasp_height_for_top
+from declutter.simulation.primitives import PUSH_LENGTH, grasp_height_for_top
 
 PUSH_START_MAX_HEIGHT = 0.012  # m: a push starts on bare table (fingers lowered to ~1 cm)
 PUSH_REACH = 0.10  # m: pushes start within this distance of the target
 FINGER_FOOTPRINT = 0.012  # m: half-size of the closed fingers' footprint at the push start
 GRASP_TOP_RADIUS = 0.012  # m: the target's top near the grasp point sets the grasp height
+PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 
 
 @dataclass
@@ -53,14 +55,33 @@ def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
     return t[0, 0].numpy() > 0
 
 
+_PUSH_ENDS: dict = {}
+
+
+def _push_ends_inside(cfg: PushGraspConfig, cell: float) -> np.ndarray:
+    """(rotations, grid, grid): pushes from each cell along each rotation that end at least
+    ``PUSH_END_MARGIN`` inside the workspace (a push towards the edge shoves objects off it)."""
+    key = (cfg.grid, cfg.rotations, cell)
+    if key not in _PUSH_ENDS:
+        g, m = cfg.grid, PUSH_END_MARGIN / cell
+        rows, cols = np.arange(g)[:, None] + 0.5, np.arange(g)[None, :] + 0.5
+        out = []
+        for k in range(cfg.rotations):
+            a = cfg.angle(k)
+            er, ec = rows + PUSH_LENGTH * math.cos(a) / cell, cols + PUSH_LENGTH * math.sin(a) / cell
+            out.append((er >= m) & (er <= g - m) & (ec >= m) & (ec <= g - m))
+        _PUSH_ENDS[key] = np.stack(out)
+    return _PUSH_ENDS[key]
+
+
 def action_masks(height: np.ndarray, mask: np.ndarray, cfg: PushGraspConfig, workspace: WorkspaceConfig):
-    """(push, grasp) boolean maps on the network grid where each primitive may start."""
+    """Where each primitive may start: push (rotations, grid, grid), grasp (grid, grid)."""
     s = cfg.input_stride
     cell = workspace.pixel_size * s
     grasp = pooled(mask, s)
     blocked = _dilate(pooled(height > PUSH_START_MAX_HEIGHT, s), int(round(FINGER_FOOTPRINT / cell)))
     near = _dilate(grasp, int(round(PUSH_REACH / cell)))
-    return near & ~blocked, grasp
+    return (near & ~blocked)[None] & _push_ends_inside(cfg, cell), grasp
 
 
 class PushGraspPolicy:
