@@ -14,6 +14,9 @@ class PlaceConfig(JsonConfig):
     grid: int = 128
     crop: int = 49  # template side in network cells (19.6 cm), odd so the grasp cell is its centre
     features: int = 8
+    # The height map itself joins the learned features (one channel more): the geometric match
+    # of shapes, which alone turns templates to within a few degrees, is there from the start.
+    height_feature: bool = True
     widths: tuple[int, ...] = (16, 32)
     rotations: int = 16  # training rotations over a full turn
     inference_rotations: int = 36  # finer at inference: a 10 degree step

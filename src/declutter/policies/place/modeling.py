@@ -41,10 +41,11 @@ def _encoder(c_in: int, cfg: PlaceConfig) -> nn.Module:
     )
 
 
-def _encode(enc: nn.ModuleDict, x: torch.Tensor) -> torch.Tensor:
+def _encode(enc: nn.ModuleDict, x: torch.Tensor, height_feature: bool) -> torch.Tensor:
     s = enc["stem"](x)
     d = F.interpolate(enc["down"](s), size=s.shape[-2:], mode="bilinear", align_corners=False)
-    return enc["out"](torch.cat([s, d], dim=1))
+    out = enc["out"](torch.cat([s, d], dim=1))
+    return torch.cat([out, x[:, 3:4]], dim=1) if height_feature else out
 
 
 def turn(maps: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
@@ -83,13 +84,13 @@ class PlaceNet(Pretrained, nn.Module):
 
     def goal_features(self, goal: torch.Tensor) -> torch.Tensor:
         """(1, 4, G, G) goal input -> (features, G, G)."""
-        return _encode(self.goal_encoder, goal)[0]
+        return _encode(self.goal_encoder, goal, self.config.height_feature)[0]
 
     def template(self, current: torch.Tensor, row: int, col: int) -> torch.Tensor:
         """Features of the current scene around network cell (row, col), masked to the object:
         (features, crop, crop)."""
         n, h = self.config.crop, self.config.crop // 2
-        feats = _encode(self.current_encoder, current)[0] * current[0, 4:5]
+        feats = _encode(self.current_encoder, current, self.config.height_feature)[0] * current[0, 4:5]
         feats = F.pad(feats, (h, h, h, h))
         return feats[:, row : row + n, col : col + n]
 
