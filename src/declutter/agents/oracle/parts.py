@@ -20,6 +20,7 @@ from declutter.tasks.metrics import blocking_edges
 PLACE_CHECK_Z = 0.05  # grasp-target height at which planners check that a place is reachable
 TALL = 0.12  # m: objects this tall reach the wrist flange of a gripper working beside them
 WRIST_REACH = 0.15  # m: how far from the grasp axis the flange sweeps
+TOPPLES = 0.08  # m: objects this tall topple when a lowered gripper touches them
 
 
 class _OraclePart:
@@ -62,10 +63,18 @@ class OracleSequencer(_OraclePart, Sequencer):
         return free + nt_blocking + nt_rest + deferred + cyclic
 
     def _hand_would_hit(self, target: int, others: list[int]) -> bool:
-        """Whether, at every yaw, the open gripper lowered onto the target's goal would touch an
-        object that still has to move (it knocks it over or flings it out of reach)."""
+        """Whether, at every yaw, the open gripper lowered onto the target's goal would touch a
+        standing object taller than ``TOPPLES`` that still has to move: it knocks it over and
+        can fling it out of reach. (Counting low neighbours too deferred most goals in clutter
+        and cost completion there.)"""
         goal = self.gt.episode.goal_poses[target]
-        near = [b for b in others if b != target and np.hypot(*(self.gt.world.pose(b)[0][:2] - (goal.x, goal.y))) < 0.2]
+        near = [
+            b
+            for b in others
+            if b != target
+            and float(self.gt.points(b)[:, 2].max()) > TOPPLES
+            and np.hypot(*(self.gt.world.pose(b)[0][:2] - (goal.x, goal.y))) < 0.2
+        ]
         if not near:
             return False
         points = np.concatenate([self.gt.points(b) for b in near])
