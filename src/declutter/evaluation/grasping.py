@@ -19,8 +19,7 @@ from tqdm import tqdm
 
 from declutter.agents.oracle.ground_truth import GroundTruth
 from declutter.evaluation.episode import execute, observe
-from declutter.evaluation.executor import make_executor
-from declutter.evaluation.runner import atomic_write, dumps, read_episodes
+from declutter.evaluation.runner import append_results, atomic_write, dumps, resume_jsonl
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.primitives import Primitives
 from declutter.simulation.world import PhysicsBlowUp, World
@@ -171,29 +170,17 @@ def eval_grasp(
     get_pile(clutter)
     out.mkdir(parents=True, exist_ok=True)
     path = out / "scenes.jsonl"
-    keep = [
-        r
-        for r in read_episodes(path)
-        if (r.get("clutter"), r.get("seed"), r.get("grasper")) == (clutter, seed, grasper)
-    ]
-    atomic_write(path, "".join(dumps(r) + "\n" for r in read_episodes(path)))
+    keep = resume_jsonl(path, lambda r: (r.get("clutter"), r.get("seed"), r.get("grasper")) == (clutter, seed, grasper))
     done = {r["scene"] for r in keep}
     jobs = [GraspJob(clutter, seed, i, grasper, objects, max_actions, weights) for i in range(scenes) if i not in done]
-    executor = make_executor(min(workers, max(1, len(jobs))))
     records = keep[:]
-    try:
-        with (
-            open(path, "a") as fh,
-            tqdm(total=scenes, initial=len(done), desc=f"grasp {clutter}", disable=not progress) as bar,
-        ):
-            for rec in executor.imap_unordered(_run_job, jobs):
-                fh.write(dumps(rec) + "\n")
-                fh.flush()
-                records.append(rec)
-                bar.update(1)
-                bar.set_postfix(picked=f"{sum(r['picked'] for r in records)}/{len(records)}")
-    finally:
-        executor.close()
+
+    def postfix(new):
+        finished = records + new
+        return {"picked": f"{sum(r['picked'] for r in finished)}/{len(finished)}"}
+
+    with tqdm(total=scenes, initial=len(done), desc=f"grasp {clutter}", disable=not progress) as bar:
+        records += append_results(path, _run_job, jobs, workers, bar, postfix)
     records = sorted((r for r in records if r["scene"] < scenes), key=lambda r: r["scene"])
     summary = summarize_picks(records, clutter, grasper)
     parts = describe_parts("oracle", grasper=grasper)

@@ -66,6 +66,33 @@ def atomic_write(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def resume_jsonl(path: Path, belongs) -> list[dict]:
+    """The finished records in ``path`` that ``belongs`` to this run; the file is rewritten
+    without any torn last line, so appending can go on."""
+    records = read_episodes(path)
+    atomic_write(path, "".join(dumps(r) + "\n" for r in records))
+    return [r for r in records if belongs(r)]
+
+
+def append_results(path: Path, fn, jobs: list, workers: int, bar, postfix) -> list[dict]:
+    """Run ``fn`` over ``jobs`` in ``workers`` processes, appending each result to ``path`` as
+    one synced JSON line as it finishes; ``bar`` (tqdm) advances and shows ``postfix(new)``."""
+    executor = make_executor(min(workers, max(1, len(jobs))))
+    new: list[dict] = []
+    try:
+        with open(path, "a") as fh:
+            for rec in executor.imap_unordered(fn, jobs):
+                fh.write(dumps(rec) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+                new.append(rec)
+                bar.update(1)
+                bar.set_postfix(**postfix(new))
+    finally:
+        executor.close()
+    return new
+
+
 def _mean(values) -> float:
     vals = [v for v in values if v is not None and not (isinstance(v, float) and math.isnan(v))]
     return float(statistics.fmean(vals)) if vals else math.nan
@@ -119,35 +146,23 @@ def evaluate(
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
     name = agent_label(agent, sequencer, segmenter, matcher, grasper, placer)
-    existing = [
-        r
-        for r in read_episodes(path)
-        if r.get("seed") == seed and r.get("setting") == setting.name and r.get("agent", name) == name
-    ]
+    existing = resume_jsonl(
+        path, lambda r: r.get("seed") == seed and r.get("setting") == setting.name and r.get("agent", name) == name
+    )
     done = {r["episode"] for r in existing}
-    # Rewrite the file without any torn last line before appending.
-    atomic_write(path, "".join(dumps(r) + "\n" for r in read_episodes(path)))
     jobs = [
         EpisodeJob(setting, seed, i, agent, objects, sequencer, segmenter, matcher, grasper, placer)
         for i in range(episodes)
         if i not in done
     ]
-    executor = make_executor(min(workers, max(1, len(jobs))))
     records = existing[:]
-    try:
-        with (
-            open(path, "a") as fh,
-            tqdm(total=episodes, initial=len(done), desc=setting.name, disable=not progress) as bar,
-        ):
-            for rec in executor.imap_unordered(_run_job, jobs):
-                fh.write(dumps(rec) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-                records.append(rec)
-                bar.update(1)
-                bar.set_postfix(done=f"{sum(r.get('completed', False) for r in records)}/{len(records)}")
-    finally:
-        executor.close()
+
+    def postfix(new):
+        finished = records + new
+        return {"done": f"{sum(r.get('completed', False) for r in finished)}/{len(finished)}"}
+
+    with tqdm(total=episodes, initial=len(done), desc=setting.name, disable=not progress) as bar:
+        records += append_results(path, _run_job, jobs, workers, bar, postfix)
     records = sorted((r for r in records if r["episode"] < episodes), key=lambda r: r["episode"])
     parts = {
         "agent": agent,
