@@ -23,63 +23,49 @@ import torch
 from tqdm import tqdm
 
 from declutter.evaluation.runner import atomic_write, dumps
-from declutter.perception.data import generate, load_scene, scene_files
-from declutter.perception.depth_noise import add_depth_noise
+from declutter.perception.data import generate, scene_files
 from declutter.policies.place.policy import PlacePolicy, current_input, goal_input
-from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
+from declutter.policies.push_grasp.inputs import cell_to_world
 from declutter.tasks.metrics import yaw_error_deg
+from declutter.training.place import carry, grasp_point, project_scene
 
 MATCH_CM = 5.0
-
-
-def _grasp_point(mask: np.ndarray, ws: WorkspaceConfig) -> np.ndarray:
-    cells = np.argwhere(mask)
-    xy = ws.bounds[:, 0] + (cells + 0.5) * ws.pixel_size
-    return xy[int(np.argmin(np.linalg.norm(xy - xy.mean(axis=0), axis=1)))]
 
 
 @torch.no_grad()
 def score_scene(policy: PlacePolicy, path: Path, noise: bool, rng: np.random.Generator) -> list[dict]:
     """One record per object seen in the start image of one scene."""
     ws, cfg = policy.workspace, policy.cfg
-    r = load_scene(path)
-    sd = add_depth_noise(r.start_depth, rng) if noise else r.start_depth
-    gd = add_depth_noise(r.goal_depth, rng) if noise else r.goal_depth
-    color, height, labels = project_heightmap(
-        r.start_rgb, sd, r.intrinsics, r.extrinsics, ws, labels=r.start_seg.astype(np.int32)
-    )
-    g_color, g_height = project_heightmap(r.goal_rgb, gd, r.intrinsics, r.extrinsics, ws)
-    goal_feats = policy.net.goal_features(goal_input(g_color, g_height, cfg))
+    scene = project_scene(path, noise, rng, compact=False)
+    goal_feats = policy.net.goal_features(goal_input(scene.goal_color, scene.goal_height, cfg))
     angles = torch.tensor(cfg.angles(cfg.inference_rotations), dtype=torch.float32)
     out = []
-    for k, name in enumerate(r.names):
-        mask = labels == k
+    for k, name in enumerate(scene.names):
+        mask = scene.labels == k
         if not mask.any():
             continue
         t = time.time()
-        g = _grasp_point(mask, ws)
+        g = grasp_point(mask, ws)
         row, col = policy.cell(*g)
-        template = policy.net.template(current_input(color, height, mask, cfg), row, col)
+        template = policy.net.template(current_input(scene.color, scene.height, mask, cfg), row, col)
         logits = policy.net.scores(goal_feats, template, angles)
         best = float(logits.max())
         none = float(policy.net.none_logit)
         rec = {
             "scene": path.stem,
             "object": name,
-            "is_target": bool(r.is_target[k]),
+            "is_target": bool(scene.is_target[k]),
             "predicted_target": best >= none,
             "ms": 1000 * (time.time() - t),
         }
-        if r.is_target[k]:
+        if scene.is_target[k]:
             ri, i, j = np.unravel_index(int(logits.argmax()), logits.shape)
             turn = float(angles[ri])
-            q = ws.bounds[:, 0] + (np.array([i, j]) + 0.5) * ws.pixel_size * cfg.input_stride
-            c, s = math.cos(turn), math.sin(turn)
-            d = r.start_xy[k] - g
-            centre = q + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
-            err = 100 * float(np.linalg.norm(centre - r.goal_xy[k]))
-            true_turn = float(r.goal_yaw[k] - r.start_yaw[k])
-            order = int(r.symmetry_order[k])
+            q = np.array(cell_to_world(int(i), int(j), ws, cfg.input_stride))
+            centre = carry(scene.start_xy[k], g, q, turn)  # the object's centre as it would land
+            err = 100 * float(np.linalg.norm(centre - scene.goal_xy[k]))
+            true_turn = float(scene.goal_yaw[k] - scene.start_yaw[k])
+            order = int(scene.symmetry_order[k])
             rec.update(
                 position_error_cm=err,
                 rotation_error_deg=yaw_error_deg(turn, true_turn, order) if order else None,

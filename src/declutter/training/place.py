@@ -69,6 +69,22 @@ def _cell(ws: WorkspaceConfig, cfg: PlaceConfig, x: float, y: float) -> tuple[in
     return (r, c) if 0 <= r < cfg.grid and 0 <= c < cfg.grid else None
 
 
+def carry(point: np.ndarray, frm: np.ndarray, to: np.ndarray, turn: float) -> np.ndarray:
+    """Where ``point`` goes under the planar rigid motion that takes ``frm`` to ``to`` and turns
+    by ``turn`` about it."""
+    c, s = math.cos(turn), math.sin(turn)
+    d = point - frm
+    return to + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
+
+def grasp_point(mask: np.ndarray, ws: WorkspaceConfig, offset=(0.0, 0.0)) -> np.ndarray:
+    """The object's cell (world x, y) nearest to its mask centroid moved by ``offset``: grasp
+    points lie on the object."""
+    xy = np.stack(ws.to_world(*np.nonzero(mask)), axis=1)
+    aim = xy.mean(axis=0) + offset
+    return xy[int(np.argmin(np.linalg.norm(xy - aim, axis=1)))]
+
+
 @dataclass
 class ProjectedScene:
     """A perception scene on the workspace grid (2 mm): both heightmaps, the start's instances."""
@@ -84,9 +100,14 @@ class ProjectedScene:
     start_yaw: np.ndarray
     goal_xy: np.ndarray
     goal_yaw: np.ndarray
+    names: list[str]
 
 
-def project_scene(path: Path, noise: bool, rng: np.random.Generator | None = None) -> ProjectedScene:
+def project_scene(
+    path: Path, noise: bool, rng: np.random.Generator | None = None, compact: bool = True
+) -> ProjectedScene:
+    """Both images of a scene file on the heightmap grid; ``compact`` stores heights as float16
+    and labels as int8 (the training cache holds a thousand scenes)."""
     ws = WorkspaceConfig()
     r = load_scene(path)
     start_depth = add_depth_noise(r.start_depth, rng) if noise else r.start_depth
@@ -95,18 +116,21 @@ def project_scene(path: Path, noise: bool, rng: np.random.Generator | None = Non
         r.start_rgb, start_depth, r.intrinsics, r.extrinsics, ws, labels=r.start_seg.astype(np.int32)
     )
     g_color, g_height = project_heightmap(r.goal_rgb, goal_depth, r.intrinsics, r.extrinsics, ws)
+    if compact:
+        height, labels, g_height = height.astype(np.float16), labels.astype(np.int8), g_height.astype(np.float16)
     return ProjectedScene(
         color,
-        height.astype(np.float16),
-        labels.astype(np.int8),
+        height,
+        labels,
         g_color,
-        g_height.astype(np.float16),
+        g_height,
         r.is_target,
         r.symmetry_order,
         r.start_xy,
         r.start_yaw,
         r.goal_xy,
         r.goal_yaw,
+        r.names,
     )
 
 
@@ -148,16 +172,11 @@ def scene_examples(
             break
         k = pool[int(rng.integers(len(pool)))]
         mask = labels == k
-        cells = np.argwhere(mask)
-        xy = ws.bounds[:, 0] + (cells + 0.5) * ws.pixel_size
-        aim = xy.mean(axis=0) + rng.normal(0.0, tc.grasp_jitter, size=2)
-        g = xy[int(np.argmin(np.linalg.norm(xy - aim, axis=1)))]  # grasp points lie on the object
+        g = grasp_point(mask, ws, rng.normal(0.0, tc.grasp_jitter, size=2))
         ex = PlaceExample(goal, current_input(color, height, mask, cfg), *_cell(ws, cfg, *g), pick_target)
         if pick_target:
             turn = float(scene.goal_yaw[k] - scene.start_yaw[k])
-            c, s = math.cos(turn), math.sin(turn)
-            d = g - scene.start_xy[k]
-            cell = _cell(ws, cfg, *(scene.goal_xy[k] + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])))
+            cell = _cell(ws, cfg, *carry(g, scene.start_xy[k], scene.goal_xy[k], turn))
             if cell is None:
                 continue
             ex.label_row, ex.label_col, ex.turn, ex.order = *cell, turn, int(scene.symmetry_order[k])
