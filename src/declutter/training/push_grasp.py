@@ -138,6 +138,7 @@ class PushGraspTrainer:
         self.rng = np.random.default_rng(cfg.seed)
         self.history: dict[str, list] = {k: [] for k in HISTORY}
         self.pile_index, self.log_rows, self.elapsed = 0, [], 0.0
+        self._t0: float | None = None  # start of this run, set by ``run``
         self.replay = PrioritizedReplay(cfg.replay_capacity, model_cfg.grid, cfg.priority_alpha)
         if meta is not None:
             self.net.load_state_dict({k[6:]: v for k, v in tensors.items() if k.startswith("model.")})
@@ -315,7 +316,7 @@ class PushGraspTrainer:
             reward = cfg.push_reward if moved else 0.0
             self._record(changes=int(reward > 0))
         if not terminal and nxt is not None and nxt.ok:
-            label = reward + cfg.gamma * nxt.best_q(self.policy)
+            label = reward + (cfg.gamma * nxt.best_q(self.policy) if cfg.gamma else 0.0)
         else:
             label = reward
         head = 1 if d.primitive == "grasp" else 0
@@ -333,7 +334,7 @@ class PushGraspTrainer:
 
     def _seconds(self) -> float:
         """Training wall time over every run so far (up to the checkpoint this run resumed from)."""
-        return self.elapsed + (time.time() - self._t0 if hasattr(self, "_t0") else 0.0)
+        return self.elapsed + (time.time() - self._t0 if self._t0 is not None else 0.0)
 
     def _record(self, **values) -> None:
         for k, v in values.items():

@@ -35,7 +35,6 @@ class HeuristicGrasper(Grasper):
         self.masks = masks
         self.workspace = workspace or WorkspaceConfig()
         self.uses_ground_truth = masks.uses_ground_truth
-        self.last: dict = {}
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)
@@ -61,14 +60,11 @@ class HeuristicGrasper(Grasper):
 
     # ------------------------------------------------------------------ geometry
     def _cells_xy(self, mask: np.ndarray) -> np.ndarray:
-        rows, cols = np.nonzero(mask)
-        b, s = self.workspace.bounds, self.workspace.pixel_size
-        return np.stack([b[0, 0] + (rows + 0.5) * s, b[1, 0] + (cols + 0.5) * s], axis=1)
+        return np.stack(self.workspace.to_world(*np.nonzero(mask)), axis=1)
 
     def _all_xyz(self, height: np.ndarray, above: float) -> np.ndarray:
         rows, cols = np.nonzero(height > above)
-        b, s = self.workspace.bounds, self.workspace.pixel_size
-        return np.stack([b[0, 0] + (rows + 0.5) * s, b[1, 0] + (cols + 0.5) * s, height[rows, cols]], axis=1)
+        return np.stack([*self.workspace.to_world(rows, cols), height[rows, cols]], axis=1)
 
     def _grasps(self, view, xy: np.ndarray) -> list[tuple[float, float, float, float]]:
         """Collision-free (x, y, yaw, z) grasps, best first."""
