@@ -38,9 +38,8 @@ def register(sub) -> None:
     ep.set_defaults(fn=cmd_eval_perception)
 
 
-def cmd_train_perception(args) -> None:
-    from pathlib import Path
-
+def check_training_args(args) -> None:
+    """A ``declutter data`` folder with scenes in it, and a positive iteration count if given."""
     from declutter.perception.data import scene_files
 
     try:
@@ -49,6 +48,12 @@ def cmd_train_perception(args) -> None:
         raise CliError(str(exc)) from None
     if args.iterations is not None and args.iterations < 1:
         raise CliError(f"--iterations must be >= 1, got {args.iterations}")
+
+
+def cmd_train_perception(args) -> None:
+    from pathlib import Path
+
+    check_training_args(args)
     out = _writable_dir(args.out or f"runs/{args.part}")
     if args.part == "segmentation":
         from declutter.perception.segmentation import SegNetConfig

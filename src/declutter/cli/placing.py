@@ -8,15 +8,10 @@ from declutter.cli.main import CliError, _check_objects, _writable_dir
 
 
 def cmd_train_place(args) -> None:
-    from declutter.perception.data import scene_files
+    from declutter.cli.perception import check_training_args
     from declutter.training.place import PlaceTrainConfig, train_place
 
-    try:
-        scene_files(args.data)
-    except FileNotFoundError as exc:
-        raise CliError(str(exc)) from None
-    if args.iterations is not None and args.iterations < 1:
-        raise CliError(f"--iterations must be >= 1, got {args.iterations}")
+    check_training_args(args)
     out = _writable_dir(args.out or "runs/place")
     extra = {"iterations": args.iterations} if args.iterations else {}
     cfg = PlaceTrainConfig(seed=args.seed, threads=args.threads, **extra)
