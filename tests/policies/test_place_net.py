@@ -80,6 +80,26 @@ def test_policy_sends_to_the_bin_goal_or_buffer():
     assert b.to == "buffer" and b.x < 0.30 and b.yaw == args[6] and b.turn == 0.0
 
 
+def test_a_matched_goal_region_confines_the_place_and_overrides_the_none_logit():
+    color, height, mask, goal_h = _block_scene()
+    net = PlaceNet(TINY)
+    policy = PlacePolicy(net)
+    with torch.no_grad():
+        net.none_logit.fill_(1e9)  # PlaceNet alone would bin it
+    region = goal_h > 0.01  # the goal object perception matched to the grasped one
+    grasp = (0.5 - 0.256 + 0.14, -0.256 + 0.16)
+    now = np.where(mask, 0.0, height)
+    d = policy.decide(color, goal_h, color, height, mask, grasp, math.pi / 2, now, goal_region=region)
+    assert d.to == "goal"
+    # The grasp cell lands on the region (within its 2-cell margin of 4 mm cells).
+    xs, ys = np.nonzero(region)
+    ws = policy.workspace
+    assert ws.bounds[0, 0] + xs.min() * 0.002 - 0.01 <= d.x <= ws.bounds[0, 0] + xs.max() * 0.002 + 0.01
+    assert ws.bounds[1, 0] + ys.min() * 0.002 - 0.01 <= d.y <= ws.bounds[1, 0] + ys.max() * 0.002 + 0.01
+    with pytest.raises(ValueError, match="goal region must be a"):
+        policy.decide(color, goal_h, color, height, mask, grasp, 0.0, now, goal_region=region[:100])
+
+
 def test_place_checkpoint_of_another_architecture_is_refused(tmp_path):
     PlaceNet(TINY).save_pretrained(tmp_path / "m")
     import json

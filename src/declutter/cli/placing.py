@@ -33,7 +33,9 @@ def cmd_eval_place(args) -> None:
     elif not (Path(args.weights) / "model.safetensors").is_file():
         raise CliError(f"no place weights in {args.weights} (expected model.safetensors and config.json)")
     out = _writable_dir(args.out)
-    summary = eval_place(args.scenes, out, args.objects, args.seed, args.weights, args.noise, args.workers)
+    summary = eval_place(
+        args.scenes, out, args.objects, args.seed, args.weights, args.noise, args.workers, matcher=args.matcher
+    )
     print(dumps(summary, indent=2))
 
 
@@ -45,5 +47,12 @@ def register(sub) -> None:
     ep.add_argument("--weights", default=None, help="a PlaceNet model folder (default: the shipped weights)")
     ep.add_argument("--noise", action="store_true", help="D415 depth noise on both images (default: clean, as eval)")
     ep.add_argument("--workers", type=int, default=1, help="processes rendering the scenes")
+    ep.add_argument(
+        "--matcher",
+        choices=("learned", "none"),
+        default="learned",
+        help="who tells targets from non-targets and which goal object is which: the learned matcher "
+        "(as the agent does) or none (PlaceNet's none logit over the whole goal image)",
+    )
     ep.add_argument("--out", default="runs/eval-place")
     ep.set_defaults(fn=cmd_eval_place)

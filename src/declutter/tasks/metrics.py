@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 from declutter.simulation.world import World
 from declutter.tasks.scene import Episode, blocks
@@ -35,6 +36,43 @@ def target_errors(world: World, ep: Episode, body: int) -> tuple[float, float]:
     return dist, yaw_error_deg(pose.yaw, goal.yaw, ep.model_of(body).symmetry_order)
 
 
+def goal_fillers(world: World, ep: Episode) -> dict[int, int]:
+    """Target body -> the body that fills its goal. Copies of one model are interchangeable (no
+    image tells which copy the goal shows), so each model's goals go to its copies: most goals
+    within the completion radius first, then the least total distance. Without copies every
+    target fills its own goal."""
+    out: dict[int, int] = {}
+    by_model: dict[str, list[int]] = {}
+    for body, model in zip(ep.bodies, ep.models):
+        by_model.setdefault(model.name, []).append(body)
+    for copies in by_model.values():
+        owners = [b for b in copies if b in ep.goal_poses]
+        if len(copies) == 1 or not owners:
+            out.update({b: b for b in owners})
+            continue
+        poses = [world.planar_pose(b) for b in copies]
+        cost = np.empty((len(owners), len(copies)))
+        for i, o in enumerate(owners):
+            g = ep.goal_poses[o]
+            for j, q in enumerate(poses):
+                d = math.hypot(q.x - g.x, q.y - g.y)
+                cost[i, j] = d + (100.0 if d >= COMPLETION_RADIUS else 0.0)
+        rows, cols = linear_sum_assignment(cost)
+        out.update({owners[i]: copies[j] for i, j in zip(rows, cols)})
+    return out
+
+
+def filled_errors(world: World, ep: Episode, fillers: dict[int, int] | None = None) -> dict[int, tuple[float, float]]:
+    """Target body -> (position error m, yaw error deg or nan) of whatever fills its goal."""
+    fillers = fillers if fillers is not None else goal_fillers(world, ep)
+    out = {}
+    for owner, body in fillers.items():
+        pose, goal = world.planar_pose(body), ep.goal_poses[owner]
+        dist = math.hypot(pose.x - goal.x, pose.y - goal.y)
+        out[owner] = (dist, yaw_error_deg(pose.yaw, goal.yaw, ep.model_of(body).symmetry_order))
+    return out
+
+
 def target_done(world: World, ep: Episode, body: int) -> bool:
     """Close enough that a careful agent would not move it again."""
     dist, rot = target_errors(world, ep, body)
@@ -42,9 +80,13 @@ def target_done(world: World, ep: Episode, body: int) -> bool:
 
 
 def is_complete(world: World, ep: Episode) -> bool:
-    """Every target within 5 cm of its goal and every non-target in the bin."""
-    return all(target_errors(world, ep, b)[0] < COMPLETION_RADIUS for b in ep.targets) and all(
-        world.in_bin(b) for b in ep.non_targets
+    """Every goal filled within 5 cm by its object (or a copy of it) and every other object in
+    the bin."""
+    fillers = goal_fillers(world, ep)
+    errs = filled_errors(world, ep, fillers)
+    used = set(fillers.values())
+    return all(d < COMPLETION_RADIUS for d, _ in errs.values()) and all(
+        world.in_bin(b) for b in ep.bodies if b not in used
     )
 
 
@@ -101,37 +143,44 @@ class EpisodeMetrics:
 
 
 def episode_metrics(world: World, ep: Episode) -> EpisodeMetrics:
-    errs = [target_errors(world, ep, b) for b in ep.targets]
+    """Errors of whatever fills each goal (copies of a model are interchangeable, see
+    :func:`goal_fillers`); the objects that fill no goal count as the non-targets."""
+    fillers = goal_fillers(world, ep)
+    errs = list(filled_errors(world, ep, fillers).values())
     rot = [r for _, r in errs if not math.isnan(r)]
+    rest = [b for b in ep.bodies if b not in set(fillers.values())]
     return EpisodeMetrics(
         completed=is_complete(world, ep),
         position_error_cm=float(np.mean([d for d, _ in errs]) * 100) if errs else 0.0,
         rotation_error_deg=float(np.mean(rot)) if rot else math.nan,
         targets_placed=int(sum(d < COMPLETION_RADIUS for d, _ in errs)),
         targets=len(ep.targets),
-        non_targets_in_bin=int(sum(world.in_bin(b) for b in ep.non_targets)),
-        non_targets=len(ep.non_targets),
+        non_targets_in_bin=int(sum(world.in_bin(b) for b in rest)),
+        non_targets=len(rest),
         objects_lost=int(sum(world.lost(b) for b in ep.bodies)),
     )
 
 
 def unfinished_objects(world: World, ep: Episode) -> list[dict]:
-    """For failure analysis: each target off its goal and each non-target out of the bin."""
+    """For failure analysis: each goal left unfilled (described by the object that should fill
+    it) and each object that fills no goal and is out of the bin."""
+    fillers = goal_fillers(world, ep)
+    errs = filled_errors(world, ep, fillers)
+    used = set(fillers.values())
     out = []
     for body, model in zip(ep.bodies, ep.models):
-        if body in ep.goal_poses:
-            dist, _ = target_errors(world, ep, body)
-            if dist < COMPLETION_RADIUS:
-                continue
-        elif world.in_bin(body):
+        unfilled = body in ep.goal_poses and errs[body][0] >= COMPLETION_RADIUS
+        stray = body not in used and not world.in_bin(body)
+        if not (unfilled or stray):
             continue
+        who = fillers[body] if unfilled else body
         out.append(
             {
                 "object": model.name,
-                "target": body in ep.goal_poses,
-                "tipped": world.tilt_deg(body) > 45.0,
-                "lost": world.lost(body),
-                "in_workspace": world.in_workspace(body),
+                "target": unfilled,
+                "tipped": world.tilt_deg(who) > 45.0,
+                "lost": world.lost(who),
+                "in_workspace": world.in_workspace(who),
             }
         )
     return out

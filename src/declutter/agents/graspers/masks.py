@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from declutter.agents.base import Observation
-from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
+from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, project_label_map
 
 
 @dataclass
@@ -36,6 +36,11 @@ class MaskSource(ABC):
     def image_mask(self, obs: Observation, obj) -> np.ndarray:
         """(H, W) bool: the camera pixels of object ``obj``."""
 
+    def goal_region(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
+        """Heightmap-grid bool footprint of the goal object matched to ``obj``; None if ``obj``
+        is a non-target (nothing in the goal image is it). The placer needs it; graspers do not."""
+        raise NotImplementedError(f"{self.name} masks do not know which goal object is which")
+
 
 class OracleBodyMasks(MaskSource):
     """The simulator's mask of a body (privileged: an oracle part)."""
@@ -50,6 +55,12 @@ class OracleBodyMasks(MaskSource):
 
     def image_mask(self, obs: Observation, obj) -> np.ndarray:
         return self.gt.segmentation(obs) == obj
+
+    def goal_region(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
+        if not self.gt.is_target(obj):
+            return None
+        labels = (self.gt.episode.goal_image.segmentation == obj).astype(np.int32) - 1  # 0 on it, -1 off
+        return project_label_map(labels, obs.goal_depth, obs.intrinsics, obs.extrinsics, workspace) == 0
 
 
 class SequencerInstanceMasks(MaskSource):
@@ -69,6 +80,13 @@ class SequencerInstanceMasks(MaskSource):
         if labels is None:
             raise RuntimeError("the sequencer has not segmented this frame yet")
         return labels == obj
+
+    def goal_region(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
+        scene = self.sequencer.last_scene
+        if scene is None:
+            raise RuntimeError("the sequencer has not perceived this frame yet")
+        goal = scene.match.get(obj)
+        return None if goal is None else scene.goal == goal
 
 
 def target_view(obs: Observation, image_mask: np.ndarray, workspace: WorkspaceConfig) -> TargetView:

@@ -2,7 +2,10 @@
 goal image (paper §3.2), with buffers for taken goals and the bin for non-targets.
 
 It needs what the robot saw when it grasped (the agent tells it, see ``observe_grasp``):
-at place time the object is in the hand, out of the camera's view.
+at place time the object is in the hand, out of the camera's view. The bin decision and the
+goal object come from the same matching the sequencer used (its mask source): PlaceNet's own
+none-logit threshold tells targets from non-targets far worse (README, "Place"), so it is
+kept for a mask source that cannot tell (``use_matching=False``).
 """
 
 from __future__ import annotations
@@ -22,24 +25,31 @@ class LearnedPlacer(Placer):
     name = "learned"
     needs_images = True
 
-    def __init__(self, policy: PlacePolicy, masks: MaskSource):
-        self.policy, self.masks = policy, masks
+    def __init__(self, policy: PlacePolicy, masks: MaskSource, use_matching: bool = True):
+        self.policy, self.masks, self.use_matching = policy, masks, use_matching
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
 
     @classmethod
-    def from_pretrained(cls, masks: MaskSource, weights: str | Path | None = None) -> LearnedPlacer:
-        return cls(PlacePolicy.from_pretrained(Path(weights) if weights else DEFAULT_WEIGHTS), masks)
+    def from_pretrained(
+        cls, masks: MaskSource, weights: str | Path | None = None, use_matching: bool = True
+    ) -> LearnedPlacer:
+        return cls(PlacePolicy.from_pretrained(Path(weights) if weights else DEFAULT_WEIGHTS), masks, use_matching)
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)
         self._grasp: tuple[TargetView, Action] | None = None
         self._goal: tuple | None = None
+        self._region, self._matched = None, True
         self._tries = 0
 
     def observe_grasp(self, obs: Observation, obj, action: Action) -> None:
-        """The view and grasp the next place starts from (called by the agent as it grasps)."""
-        self._grasp = (target_view(obs, self.masks.image_mask(obs, obj), self.policy.workspace), action)
+        """The view and grasp the next place starts from (called by the agent as it grasps),
+        and the footprint of the goal object matched to the grasped one (None: a non-target)."""
+        ws = self.policy.workspace
+        self._grasp = (target_view(obs, self.masks.image_mask(obs, obj), ws), action)
+        self._region = self.masks.goal_region(obs, obj, ws) if self.use_matching else None
+        self._matched = self._region is not None or not self.use_matching
         self._tries = 0
 
     def _goal_view(self, obs: Observation):
@@ -54,6 +64,8 @@ class LearnedPlacer(Placer):
         if self._grasp is None or obs.rgb is None:
             return Action("place_in_bin", info={"why": "no grasp view"})
         view, grasp = self._grasp
+        if not self._matched:
+            return Action("place_in_bin", info={"why": "matched to no goal object"})
         # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
         grasp_yaw = normalize_grasp_yaw(grasp.yaw)
         self._tries += 1
@@ -62,7 +74,15 @@ class LearnedPlacer(Placer):
         goal_color, goal_height = self._goal_view(obs)
         _, now_height = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, self.policy.workspace)
         d = self.policy.decide(
-            goal_color, goal_height, view.color, view.height, view.mask, (grasp.x, grasp.y), grasp_yaw, now_height
+            goal_color,
+            goal_height,
+            view.color,
+            view.height,
+            view.mask,
+            (grasp.x, grasp.y),
+            grasp_yaw,
+            now_height,
+            goal_region=self._region,
         )
         if self._tries == 2 and d.to == "goal":  # the goal pose was out of reach: try a buffer
             d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height)

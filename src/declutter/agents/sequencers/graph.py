@@ -74,6 +74,7 @@ class GraphSequencer(Sequencer):
         self.last: dict = {}
         self._goal_cache: tuple = (None, None)
         self.last_image_labels: np.ndarray | None = None  # the current image's segmentation, last decision
+        self.last_scene: PerceivedScene | None = None  # what the last decision perceived (match included)
         self._perceive_cache: dict = {}
 
     def reset(self, ground_truth=None) -> None:
@@ -84,7 +85,7 @@ class GraphSequencer(Sequencer):
 
     def order(self, obs: Observation) -> list[int]:
         scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache)
-        self.last_image_labels = scene.image_labels
+        self.last_image_labels, self.last_scene = scene.image_labels, scene
         return self.rank(scene)
 
     def rank(self, scene: PerceivedScene) -> list[int]:

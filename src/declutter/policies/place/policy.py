@@ -1,8 +1,10 @@
 """Deciding a place from PlaceNet's match scores: the goal, a buffer, or the bin.
 
 1. The template (current features at the grasp, masked to the object) is matched against the
-   goal features at ``inference_rotations`` turns. If no match beats the learned none logit,
-   the object is a non-target: the bin.
+   goal features at ``inference_rotations`` turns. Given the footprint of the goal object that
+   perception matched to this one (``goal_region``), only places that put the grasp point on
+   it count; a non-target never gets here (its matcher sends it to the bin). Without one, an
+   object whose best match does not beat the learned none logit is a non-target: the bin.
 2. An occupancy term, the number of the object's template cells that would land on something
    standing in the scene now, is subtracted (``occupancy_weight`` per cell); rotations the
    wrist cannot turn to are ruled out.
@@ -28,6 +30,7 @@ from declutter.simulation.robot import Panda
 
 OCCUPIED_HEIGHT = 0.01  # m
 GOAL_TAKEN_CELLS = 6  # network cells of the object on something standing: its goal is taken
+REGION_MARGIN = 2  # network cells around the matched goal footprint the grasp point may land on
 BUFFER_MARGIN = 2  # cells kept free around a buffer placement
 
 
@@ -107,8 +110,10 @@ class PlacePolicy:
         grasp_xy: tuple[float, float],
         grasp_yaw: float,
         now_height: np.ndarray,
+        goal_region: np.ndarray | None = None,
     ) -> PlaceDecision:
-        """Where the object grasped at ``grasp_xy`` (seen then as ``grasp_*``) goes now."""
+        """Where the object grasped at ``grasp_xy`` (seen then as ``grasp_*``) goes now;
+        ``goal_region`` (heightmap-grid bool) is its matched goal object's footprint, if known."""
         cfg = self.cfg
         goal_feats, goal_occupied = self._goal(goal_color, goal_height)
         row, col = self.cell(*grasp_xy)
@@ -117,7 +122,9 @@ class PlacePolicy:
         angles = torch.tensor(cfg.angles(cfg.inference_rotations), dtype=torch.float32)
         logits = self.net.scores(goal_feats, template, angles).numpy()
         none = float(self.net.none_logit)
-        if logits.max() < none:
+        if goal_region is not None:
+            logits = self._within(logits, goal_region)
+        elif logits.max() < none:
             return PlaceDecision("bin", score=float(logits.max()), none_logit=none)
         # The object's own cells, turned like the template, against what stands there now.
         footprint = self._footprints(current, row, col, angles)
@@ -137,6 +144,19 @@ class PlacePolicy:
         return PlaceDecision(
             "goal", x, y, yaws[r], float(angles[r]), float(logits[r, i, j]), none, float(overlap[r, i, j])
         )
+
+    def _within(self, logits: np.ndarray, goal_region: np.ndarray) -> np.ndarray:
+        """Logits of places whose grasp cell lands on (or next to) the goal footprint; all of
+        them if the footprint is empty on the network grid."""
+        side = self.cfg.grid * self.cfg.input_stride
+        if goal_region.shape != (side, side):
+            raise ValueError(f"goal region must be a ({side}, {side}) heightmap mask, got {goal_region.shape}")
+        region = torch.from_numpy(pooled(goal_region, self.cfg.input_stride).astype(np.float32))
+        if not region.any():
+            return logits
+        k = 2 * REGION_MARGIN + 1
+        region = torch.nn.functional.max_pool2d(region[None, None], k, 1, REGION_MARGIN)[0, 0].numpy() > 0.5
+        return np.where(region[None], logits, -np.inf)
 
     def _footprints(self, current: torch.Tensor, row: int, col: int, angles: torch.Tensor) -> torch.Tensor:
         """(R, crop, crop) 0/1: the grasped object's cells around the grasp, turned by each angle."""
