@@ -11,7 +11,9 @@ from declutter.graphs.scene_graph import GraphConfig, Instances, SceneGraph, Sce
 from declutter.perception.base import Matcher, Segmenter
 from declutter.simulation.heightmap import WorkspaceConfig, project_label_map
 
-DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed
+DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed,
+DONE_RADIUS = 0.03  # m: and so is one whose footprint centre is this near its goal's (a small or round
+# object a little off its goal overlaps it less; moving it again would not bring it much closer)
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 
@@ -77,12 +79,16 @@ def perceive(
         goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
         if cache is not None:
             cache.update(key=key, goal=goal)
-    done = set()
-    for i, g in match.items():
-        if g is None:
-            continue
-        a, b = current == i, goal == g
-        union = (a | b).sum()
-        if union and (a & b).sum() / union >= DONE_IOU:
-            done.add(i)
+    done = {i for i, g in match.items() if g is not None and at_goal(current == i, goal == g, ws)}
     return PerceivedScene(current, goal, match, done, seg)
+
+
+def at_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig) -> bool:
+    """Whether an object's heightmap footprint sits on its goal footprint (see DONE_IOU, DONE_RADIUS)."""
+    union = int((footprint | goal).sum())
+    if not union or not footprint.any() or not goal.any():
+        return False
+    if (footprint & goal).sum() / union >= DONE_IOU:
+        return True
+    offset = np.argwhere(footprint).mean(axis=0) - np.argwhere(goal).mean(axis=0)
+    return float(np.hypot(*offset)) * ws.pixel_size <= DONE_RADIUS

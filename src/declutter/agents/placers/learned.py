@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from declutter.agents.base import Action, Observation, Placer
 from declutter.agents.graspers.masks import MaskSource, TargetView, target_view
 from declutter.policies.place.policy import PlacePolicy
@@ -72,7 +74,9 @@ class LearnedPlacer(Placer):
         if self._tries > 2:  # two places could not be executed: give up on this object
             return Action("place_in_bin", info={"why": "place failed twice"})
         goal_color, goal_height = self._goal_view(obs)
-        _, now_height = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, self.policy.workspace)
+        # What stands on the table now: the grasp-time view without the grasped object. The live
+        # view shows the hand and the held object over the grasp point, on what may be its goal.
+        now_height = np.where(view.mask, 0.0, view.height)
         d = self.policy.decide(
             goal_color,
             goal_height,
