@@ -18,7 +18,7 @@ BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (a
 BLOCKED_MIN = 15
 
 
-def _covers(mask: np.ndarray, goal: np.ndarray) -> bool:
+def covers(mask: np.ndarray, goal: np.ndarray) -> bool:
     """Whether ``mask`` covers enough of a goal footprint to take it."""
     return int((mask & goal).sum()) >= max(BLOCKED_MIN, BLOCKED_FRACTION * int(goal.sum()))
 
@@ -40,7 +40,7 @@ class PerceivedScene:
             return False
         goal = self.goal == g
         others = (self.current >= 0) & (self.current != i) & ~np.isin(self.current, list(self.done))
-        return _covers(others, goal)
+        return covers(others, goal)
 
     def covers_a_goal(self, i: int) -> bool:
         """Whether instance ``i`` lies on the goal of another target not yet placed."""
@@ -48,7 +48,7 @@ class PerceivedScene:
         for j, g in self.match.items():
             if g is None or j == i or j in self.done:
                 continue
-            if _covers(mine, self.goal == g):
+            if covers(mine, self.goal == g):
                 return True
         return False
 

@@ -20,6 +20,7 @@ from declutter.policies.place.policy import PlacePolicy
 from declutter.simulation.heightmap import project_heightmap
 from declutter.simulation.primitives import normalize_grasp_yaw
 
+BUFFER_LOOP_RADIUS = 0.04  # m
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
 
 
@@ -44,6 +45,7 @@ class LearnedPlacer(Placer):
         self._goal: tuple | None = None
         self._region, self._matched = None, True
         self._tries = 0
+        self._last_buffer: tuple[float, float] | None = None
 
     def observe_grasp(self, obs: Observation, obj, action: Action) -> None:
         """The view and grasp the next place starts from (called by the agent as it grasps),
@@ -61,6 +63,12 @@ class LearnedPlacer(Placer):
             )
             self._goal = (obs.goal_depth, color, height)
         return self._goal[1], self._goal[2]
+
+    def _from_last_buffer(self, grasp: Action) -> bool:
+        """Whether this object was picked up where the last buffer move left one: buffering it
+        again would loop, so it goes to the best free pose near its goal instead."""
+        b = self._last_buffer
+        return b is not None and (grasp.x - b[0]) ** 2 + (grasp.y - b[1]) ** 2 < BUFFER_LOOP_RADIUS**2
 
     def plan(self, obs: Observation) -> Action:
         if self._grasp is None or obs.rgb is None:
@@ -87,10 +95,13 @@ class LearnedPlacer(Placer):
             grasp_yaw,
             now_height,
             goal_region=self._region,
+            allow_buffer=not self._from_last_buffer(grasp),
         )
         if self._tries == 2 and d.to == "goal":  # the goal pose was out of reach: try a buffer
             d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height)
         self.last = d.to_dict()
+        if d.to == "buffer":
+            self._last_buffer = (d.x, d.y)
         if d.to == "bin":
             return Action("place_in_bin", info={"score": d.score, "none_logit": d.none_logit})
         return Action("place", d.x, d.y, d.yaw, info={"to": d.to, "turn": d.turn, "score": d.score})

@@ -8,9 +8,11 @@
 2. An occupancy term, the number of the object's template cells that would land on something
    standing in the scene now, is subtracted (``occupancy_weight`` per cell); rotations the
    wrist cannot turn to are ruled out.
-3. If the best match lands on occupied cells, its goal is taken (a swap): the object goes to a
-   buffer, the free cell nearest to where it was grasped that covers nothing standing now and
-   no object's goal, unturned.
+3. If its goal is taken (a swap), the object goes to a buffer, the free cell nearest to where
+   it was grasped that covers nothing standing now and no object's goal, unturned. Taken: with
+   a matched goal footprint, by the sequencer's rule (other objects cover enough of it, see
+   ``graphs.perceived.covers``), so the two parts agree; without one, when the best match lands
+   on occupied cells.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from declutter.graphs.perceived import covers
 from declutter.policies.place.configuration import PlaceConfig
 from declutter.policies.place.modeling import PlaceNet, correlate, turn
 from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled
@@ -111,9 +114,11 @@ class PlacePolicy:
         grasp_yaw: float,
         now_height: np.ndarray,
         goal_region: np.ndarray | None = None,
+        allow_buffer: bool = True,
     ) -> PlaceDecision:
         """Where the object grasped at ``grasp_xy`` (seen then as ``grasp_*``) goes now;
-        ``goal_region`` (heightmap-grid bool) is its matched goal object's footprint, if known."""
+        ``goal_region`` (heightmap-grid bool) is its matched goal object's footprint, if known.
+        ``allow_buffer=False`` places at the best free pose near the goal even if it is taken."""
         cfg = self.cfg
         goal_feats, goal_occupied = self._goal(goal_color, goal_height)
         row, col = self.cell(*grasp_xy)
@@ -134,7 +139,11 @@ class PlacePolicy:
         feasible = np.array([y is not None for y in yaws])
         logits = np.where(feasible[:, None, None], logits, -np.inf)
         r, i, j = np.unravel_index(int(np.argmax(logits)), logits.shape)
-        if overlap[r, i, j] >= GOAL_TAKEN_CELLS:
+        if goal_region is not None:
+            taken = covers(now_height > OCCUPIED_HEIGHT, goal_region)
+        else:
+            taken = overlap[r, i, j] >= GOAL_TAKEN_CELLS
+        if taken and allow_buffer:
             return self._buffer(footprint, now, goal_occupied, grasp_xy, grasp_yaw, float(logits[r, i, j]), none)
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
         win = np.full_like(score, -np.inf)
