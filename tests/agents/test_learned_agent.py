@@ -55,3 +55,55 @@ def test_learned_agent_runs_with_the_simulator_state_locked(world, tiny_weights,
     record = run_episode(world, agent, setting, resolve_objects("test"), seed=0, index=1)
     assert record["planning_steps"] >= 1 and record.get("failure") != "error"
     assert record["agent"] == "learned"
+
+
+def _act_for_a_while(world, agent, goal, actions: int) -> list:
+    """Let the agent act on ``goal`` (a CameraImage) through the primitives; the primitives run."""
+    from declutter.agents.base import Observation
+    from declutter.evaluation.episode import execute
+    from declutter.simulation.primitives import Primitives
+
+    prim = Primitives(world)
+    agent.reset(None)
+    done = []
+    for step in range(actions):
+        image = world.render()
+        obs = Observation(
+            image.rgb, image.depth, goal.rgb, goal.depth, image.intrinsics, image.extrinsics, prim.holding(), step
+        )
+        action = agent.act(obs)
+        done.append(action.primitive)
+        if action.primitive == "done":
+            assert action.info.get("why")  # an ending always says why
+            break
+        execute(prim, action)
+    return done
+
+
+def _models(*names):
+    pool = {m.name: m for m in resolve_objects("test")}
+    return [pool[n] for n in names]
+
+
+@pytest.mark.parametrize("goal_kind", ["objects not on the table", "overlapping objects"])
+def test_learned_agent_copes_with_a_goal_it_cannot_reach(world, tiny_weights, goal_kind):
+    # The goal image shows objects that are not on the table (others than those there), or two
+    # objects lying on each other: the agent acts, re-plans or ends, and never crashes.
+    other = World()
+    try:
+        if goal_kind == "objects not on the table":
+            for m, x in zip(_models("077_rubiks_cube", "018_plum"), (0.4, 0.6)):
+                other.add_object(m, x, 0.1, 0.0)
+        else:
+            a, b = _models("061_foam_brick", "077_rubiks_cube")
+            other.add_object(a, 0.5, 0.0, 0.0)
+            other.add_object(b, 0.5, 0.0, 0.5, z=0.12)  # dropped onto the brick
+        other.settle()
+        goal = other.render()
+    finally:
+        other.close()
+    for m, (x, y) in zip(_models("005_tomato_soup_can", "061_foam_brick"), ((0.45, -0.1), (0.6, 0.12))):
+        world.add_object(m, x, y, 0.3)
+    world.settle()
+    actions = _act_for_a_while(world, make_agent("learned"), goal, actions=4)
+    assert actions and set(actions) <= {"grasp", "push", "place", "place_in_bin", "done"}
