@@ -9,6 +9,7 @@ import numpy as np
 from declutter.agents.base import Observation
 from declutter.graphs.scene_graph import GraphConfig, Instances, SceneGraph, SceneGraphBuilder
 from declutter.perception.base import Matcher, Segmenter
+from declutter.perception.matching.crops import top_down
 from declutter.simulation.heightmap import WorkspaceConfig, project_label_map
 
 DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed,
@@ -30,6 +31,8 @@ class PerceivedScene:
     match: dict[int, int | None]  # current id -> goal id, None for non-targets
     done: set[int]  # current ids that sit at their goal
     image_labels: np.ndarray | None = None  # the current image's segmentation (camera pixels)
+    color: np.ndarray | None = None  # the current image on the heightmap grid (one projection for
+    height: np.ndarray | None = None  # every part that decides from this frame)
 
     def goal_taken(self, i: int) -> bool:
         """Whether objects still to move now lie on the goal of current instance ``i`` (a
@@ -70,8 +73,9 @@ def perceive(
         raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
     seg = segmenter.segment_current(obs)
     goal_seg = segmenter.segment_goal(obs)
-    match = matcher.match(obs, seg, goal_seg)
-    current = project_label_map(seg, obs.depth, obs.intrinsics, obs.extrinsics, ws)
+    view = top_down(obs.rgb, obs.depth, seg, obs.intrinsics, obs.extrinsics, ws)
+    match = matcher.match(obs, seg, goal_seg, current_view=view)
+    current = view.labels
     key = (hash(goal_seg.tobytes()), hash(obs.goal_depth.tobytes()))
     if cache is not None and cache.get("key") == key:
         goal = cache["goal"]
@@ -80,7 +84,7 @@ def perceive(
         if cache is not None:
             cache.update(key=key, goal=goal)
     done = {i for i, g in match.items() if g is not None and at_goal(current == i, goal == g, ws)}
-    return PerceivedScene(current, goal, match, done, seg)
+    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height)
 
 
 def at_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig) -> bool:

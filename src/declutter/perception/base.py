@@ -35,8 +35,12 @@ class Matcher(ABC):
         """Start of an episode."""
 
     @abstractmethod
-    def match(self, obs: Observation, current: np.ndarray, goal: np.ndarray) -> dict[int, int | None]:
-        """For every current instance id, the goal instance id it is, or None (a non-target)."""
+    def match(
+        self, obs: Observation, current: np.ndarray, goal: np.ndarray, current_view=None
+    ) -> dict[int, int | None]:
+        """For every current instance id, the goal instance id it is, or None (a non-target).
+        ``current_view``: the current image and ``current`` already projected top-down
+        (a ``TopDownScene``), if the caller has it."""
 
 
 def instance_ids(segmentation: np.ndarray) -> list[int]:

@@ -35,6 +35,8 @@ class OracleMatcher(Matcher):
 
     name = "oracle"
 
-    def match(self, obs: Observation, current: np.ndarray, goal: np.ndarray) -> dict[int, int | None]:
+    def match(
+        self, obs: Observation, current: np.ndarray, goal: np.ndarray, current_view=None
+    ) -> dict[int, int | None]:
         goal_ids = set(instance_ids(goal))
         return {i: (i if i in goal_ids else None) for i in instance_ids(current)}

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from declutter.agents.base import Action, Grasper, Observation
-from declutter.agents.graspers.masks import MaskSource, target_view
+from declutter.agents.graspers.masks import MaskSource
 from declutter.simulation.heightmap import WorkspaceConfig
 from declutter.simulation.primitives import PUSH_LENGTH, grasp_height_for_top
 from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
@@ -41,7 +41,7 @@ class HeuristicGrasper(Grasper):
         self._tries: dict = {}
 
     def plan(self, obs: Observation, obj, allow_push: bool = True) -> Action | None:
-        view = target_view(obs, self.masks.image_mask(obs, obj), self.workspace)
+        view = self.masks.view(obs, obj, self.workspace)
         if not view.mask.any():
             return None
         xy = self._cells_xy(view.mask)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from declutter.agents.base import Action, Grasper, Observation
-from declutter.agents.graspers.masks import MaskSource, target_view
+from declutter.agents.graspers.masks import MaskSource
 from declutter.policies.push_grasp.policy import FailedGraspMemory, PushGraspPolicy
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "push_grasp"
@@ -36,7 +36,7 @@ class LearnedGrasper(Grasper):
         self.memory = FailedGraspMemory(self.policy.cfg)
 
     def plan(self, obs: Observation, obj, allow_push: bool = True) -> Action | None:
-        view = target_view(obs, self.masks.image_mask(obs, obj), self.policy.workspace)
+        view = self.masks.view(obs, obj, self.policy.workspace)
         if not view.mask.any():
             return None
         self.memory.update(view.height, obs.holding)

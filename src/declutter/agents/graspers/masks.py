@@ -36,6 +36,10 @@ class MaskSource(ABC):
     def image_mask(self, obs: Observation, obj) -> np.ndarray:
         """(H, W) bool: the camera pixels of object ``obj``."""
 
+    def view(self, obs: Observation, obj, workspace: WorkspaceConfig) -> TargetView:
+        """The current image on the workspace grid with ``obj``'s cells."""
+        return target_view(obs, self.image_mask(obs, obj), workspace)
+
     def goal_region(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
         """Heightmap-grid bool footprint of the goal object matched to ``obj``; None if ``obj``
         is a non-target (nothing in the goal image is it). The placer needs it; graspers do not."""
@@ -80,6 +84,13 @@ class SequencerInstanceMasks(MaskSource):
         if labels is None:
             raise RuntimeError("the sequencer has not segmented this frame yet")
         return labels == obj
+
+    def view(self, obs: Observation, obj, workspace: WorkspaceConfig) -> TargetView:
+        """From the sequencer's own projection of this frame (no second projection)."""
+        scene = self.sequencer.last_scene
+        if scene is None or scene.color is None or scene.current.shape != workspace.shape:
+            return super().view(obs, obj, workspace)
+        return TargetView(scene.color, scene.height, scene.current == obj)
 
     def goal_region(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
         scene = self.sequencer.last_scene

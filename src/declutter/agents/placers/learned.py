@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from declutter.agents.base import Action, Observation, Placer
-from declutter.agents.graspers.masks import MaskSource, TargetView, target_view
+from declutter.agents.graspers.masks import MaskSource, TargetView
 from declutter.policies.place.policy import PlacePolicy
 from declutter.simulation.heightmap import project_heightmap
 from declutter.simulation.primitives import normalize_grasp_yaw
@@ -51,7 +51,7 @@ class LearnedPlacer(Placer):
         """The view and grasp the next place starts from (called by the agent as it grasps),
         and the footprint of the goal object matched to the grasped one (None: a non-target)."""
         ws = self.policy.workspace
-        self._grasp = (target_view(obs, self.masks.image_mask(obs, obj), ws), action)
+        self._grasp = (self.masks.view(obs, obj, ws), action)
         self._region = self.masks.goal_region(obs, obj, ws) if self.use_matching else None
         self._matched = self._region is not None or not self.use_matching
         self._tries = 0

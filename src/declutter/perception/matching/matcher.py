@@ -64,10 +64,12 @@ class LearnedMatcher(Matcher):
             self._goal = (key, scene, self.describe(scene))
         return self._goal[1], self._goal[2]
 
-    def match(self, obs: Observation, current: np.ndarray, goal: np.ndarray) -> dict[int, int | None]:
+    def match(
+        self, obs: Observation, current: np.ndarray, goal: np.ndarray, current_view: TopDownScene | None = None
+    ) -> dict[int, int | None]:
         if obs.rgb is None or obs.depth is None:
             raise ValueError("matching needs the current RGB-D image; this observation has none")
-        cur = top_down(obs.rgb, obs.depth, current, obs.intrinsics, obs.extrinsics)
+        cur = current_view or top_down(obs.rgb, obs.depth, current, obs.intrinsics, obs.extrinsics)
         goal_scene, (g_ids, g_desc) = self._goal_scene(obs, goal)
         c_ids, c_desc = self.describe(cur)
         out: dict[int, int | None] = {int(i): None for i in np.unique(current) if i >= 0}
