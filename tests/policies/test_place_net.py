@@ -100,6 +100,29 @@ def test_a_matched_goal_region_confines_the_place_and_overrides_the_none_logit()
         policy.decide(color, goal_h, color, height, mask, grasp, 0.0, now, goal_region=region[:100])
 
 
+def test_the_hand_is_kept_off_a_tall_neighbour_of_the_goal():
+    from declutter.simulation.gripper import gripper_hits
+
+    color, height, mask, goal_h = _block_scene()
+    policy = PlacePolicy(PlaceNet(TINY))
+    grasp = (0.5 - 0.256 + 0.14, -0.256 + 0.16)
+    now = np.where(mask, 0.0, height)
+    tip = 0.01
+    free = policy.decide(
+        color, goal_h, color, height, mask, grasp, 0.0, now, goal_region=goal_h > 0.01, fingertip_z=tip
+    )
+    assert free.to == "goal" and free.lift == 0.0  # nothing stands near the goal
+    # An 8 cm wall around the goal block, 8-10 cm from its centre: beyond the fingers, under
+    # the hand at the usual height, so the object is let go higher up.
+    rr, cc = np.mgrid[0:256, 0:256]
+    ring = (np.hypot(rr - 170, cc - 170) > 40) & (np.hypot(rr - 170, cc - 170) < 50)  # 2 mm cells
+    tall = np.where(ring, 0.08, now)
+    d = policy.decide(color, goal_h, color, height, mask, grasp, 0.0, tall, goal_region=goal_h > 0.01, fingertip_z=tip)
+    assert d.to == "goal" and d.lift > 0.0
+    points = policy._standing_points(tall, d.x, d.y)
+    assert not gripper_hits(points, (d.x, d.y), d.yaw, 0.0, 0.0, tip + d.lift)
+
+
 def test_place_checkpoint_of_another_architecture_is_refused(tmp_path):
     PlaceNet(TINY).save_pretrained(tmp_path / "m")
     import json

@@ -36,7 +36,7 @@ class Action:
     x: float = 0.0
     y: float = 0.0
     yaw: float = 0.0
-    z: float | None = None  # grasp-target height for a grasp; None lets the primitive choose
+    z: float | None = None  # grasp: grasp-target height (None: the primitive's); place: let go this much higher (m)
     info: dict = field(default_factory=dict)
 
     def __post_init__(self):

@@ -67,7 +67,7 @@ def execute(prim: Primitives, action: Action):
     if action.primitive == "push":
         return prim.push(action.x, action.y, action.yaw)
     if action.primitive == "place":
-        return prim.place(action.x, action.y, action.yaw)
+        return prim.place(action.x, action.y, action.yaw, lift=action.z or 0.0)
     if action.primitive == "place_in_bin":
         return prim.place_in_bin()
     raise ValueError(f"cannot execute {action.primitive!r}")

@@ -20,6 +20,8 @@ HELD_GAP = 0.004  # finger gap (m) above which something is between the fingers
 PUSH_LENGTH = 0.10
 RELEASE_LOAD_N = 0.5  # finger contact force above which a released object still hangs on
 CARRY_YAW_STEP = 0.03  # rad of wrist turn per waypoint while carrying (~2.4 rad/s)
+DEFAULT_GRASP_Z = 0.02  # grasp-target height when the caller names none
+PLACE_ABOVE_GRASP = 0.008  # an object is set down this much higher than it was grasped
 
 
 @dataclass
@@ -42,6 +44,16 @@ def normalize_grasp_yaw(yaw: float) -> float:
     which place yaws are reachable later); any other is folded into [0, pi).
     """
     return yaw if Panda.wrist_can_turn_to(yaw) else yaw % math.pi
+
+
+def grasp_target_z(z: float | None) -> float:
+    """The grasp-target height a grasp at ``z`` really uses: the fingertips stay off the table."""
+    return max(float(DEFAULT_GRASP_Z if z is None else z), FINGERTIP_BELOW_TARGET + 0.002)
+
+
+def release_fingertip_z(grasp_z: float | None) -> float:
+    """Fingertip height at which :meth:`Primitives.place` lets go of an object grasped at ``grasp_z``."""
+    return grasp_target_z(grasp_z) + PLACE_ABOVE_GRASP - FINGERTIP_BELOW_TARGET
 
 
 def push_path(x: float, y: float, yaw: float, length: float = PUSH_LENGTH) -> tuple[tuple, tuple, float, float]:
@@ -88,11 +100,11 @@ class Primitives:
         self.robot.move_to(PARK, math.pi / 2)
 
     # ----------------------------------------------------------------- primitives
-    def grasp(self, x: float, y: float, yaw: float, z: float = 0.02) -> PrimitiveResult:
+    def grasp(self, x: float, y: float, yaw: float, z: float = DEFAULT_GRASP_Z) -> PrimitiveResult:
         """Top-down grasp with the fingertips at height ``z - 0.011`` above the table."""
         start = self.world.sim_steps
         yaw = normalize_grasp_yaw(yaw)
-        z = max(float(z), FINGERTIP_BELOW_TARGET + 0.002)
+        z = grasp_target_z(z)
         params = {"x": x, "y": y, "yaw": yaw, "z": z}
         if self.holding():
             return self._result("grasp", False, "already_holding", params, start)
@@ -136,15 +148,16 @@ class Primitives:
         self.park()
         return self._result("push", True, "ok", params, start)
 
-    def place(self, x: float, y: float, yaw: float) -> PrimitiveResult:
-        """Lower the held object at (x, y) with the closing axis at ``yaw`` (not mod pi)."""
+    def place(self, x: float, y: float, yaw: float, lift: float = 0.0) -> PrimitiveResult:
+        """Lower the held object at (x, y) with the closing axis at ``yaw`` (not mod pi) and let
+        go ``lift`` higher than it was grasped (a short drop keeps the hand off a tall neighbour)."""
         start = self.world.sim_steps
-        params = {"x": x, "y": y, "yaw": yaw}
+        params = {"x": x, "y": y, "yaw": yaw, "lift": lift}
         if not self.holding():
             self.grasp_z = None
             self.park()
             return self._result("place", False, "not_holding", params, start)
-        z = self.grasp_z + 0.008
+        z = self.grasp_z + PLACE_ABOVE_GRASP + max(0.0, float(lift))
         if not reachable_from_above(self.robot, x, y, yaw, z):
             return self._result("place", False, "ik_failed", params, start)
         ok, reason = self._set_down(x, y, yaw, z, open_steps=30)

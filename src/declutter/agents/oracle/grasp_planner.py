@@ -12,15 +12,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from declutter.simulation.gripper import (
+    HAND_HALF_LENGTH,
+    WRIST_RADIUS,
+    gripper_frame,
+    gripper_hits,
+)
 from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
+
+__all__ = ["GraspCandidate", "gripper_hits", "plan_grasps"]
 
 MAX_WIDTH = 0.072  # widest span the 8 cm opening closes on reliably
 FINGER_HALF_DEPTH = 0.012  # half the finger pad: the slab of the object the fingers close on
-# Keep-out boxes around the open gripper, in the grasp frame (u: closing axis, v: across it),
-# heights above the fingertips; from the Panda links' bounding boxes (``panda.urdf``).
-FINGER_INNER, FINGER_OUTER, FINGER_CLEAR_DEPTH = 0.040, 0.070, 0.015
-HAND_HALF_LENGTH, HAND_HALF_DEPTH, HAND_ABOVE_TIPS = 0.11, 0.038, 0.044
-WRIST_RADIUS, WRIST_ABOVE_TIPS = 0.125, 0.108  # link 7's flange and link 6 above it
 
 
 @dataclass(frozen=True)
@@ -31,12 +34,6 @@ class GraspCandidate:
     z: float  # grasp-target height
     width: float
     score: float
-
-
-def _frame(points_xy: np.ndarray, origin: np.ndarray, yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    d = points_xy - origin
-    return np.stack([d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c], axis=1)  # (u, v)
 
 
 def plan_grasps(
@@ -56,7 +53,7 @@ def plan_grasps(
     if len(obstacles):
         obstacles = obstacles[np.linalg.norm(obstacles[:, :2] - center, axis=1) < reach]
     for yaw in np.arange(n_yaws) * math.pi / n_yaws:
-        tu = _frame(target[:, :2], center, yaw)
+        tu = gripper_frame(target[:, :2], center, yaw)
         for v0 in (0.0, -0.012, 0.012, -0.025, 0.025):
             slab = np.abs(tu[:, 1] - v0) < FINGER_HALF_DEPTH
             if slab.sum() < 3:
@@ -78,22 +75,3 @@ def plan_grasps(
             out.append(GraspCandidate(gx, gy, float(yaw), tip + FINGERTIP_BELOW_TARGET, width, score))
     out.sort(key=lambda g: -g.score)
     return out
-
-
-def gripper_hits(
-    points: np.ndarray, center, yaw: float, u0: float, v0: float, tip: float, finger_outer: float = FINGER_OUTER
-) -> bool:
-    """Whether any point lies inside the open fingers, the hand or the wrist of a top-down gripper.
-
-    The gripper sits at ``center`` + (u0, v0) in the frame turned by ``yaw``, fingertips at ``tip``.
-    For the grasped object itself ``finger_outer`` is infinite: an object reaching past a finger
-    within its slab encloses it (a padlock's shackle), and the finger stays hooked on release.
-    """
-    if len(points) == 0:
-        return False
-    uv = _frame(points[:, :2], np.asarray(center), yaw)
-    du, dv, z = np.abs(uv[:, 0] - u0), np.abs(uv[:, 1] - v0), points[:, 2]
-    fingers = (du > FINGER_INNER) & (du < finger_outer) & (dv < FINGER_CLEAR_DEPTH) & (z > tip + 0.002)
-    hand = (du < HAND_HALF_LENGTH) & (dv < HAND_HALF_DEPTH) & (z > tip + HAND_ABOVE_TIPS)
-    wrist = (du**2 + dv**2 < WRIST_RADIUS**2) & (z > tip + WRIST_ABOVE_TIPS)
-    return bool(fingers.any() or hand.any() or wrist.any())

@@ -18,7 +18,7 @@ from declutter.agents.base import Action, Observation, Placer
 from declutter.agents.graspers.masks import MaskSource, TargetView
 from declutter.policies.place.policy import PlacePolicy
 from declutter.simulation.heightmap import project_heightmap
-from declutter.simulation.primitives import normalize_grasp_yaw
+from declutter.simulation.primitives import normalize_grasp_yaw, release_fingertip_z
 
 BUFFER_LOOP_RADIUS = 0.04  # m
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
@@ -96,6 +96,7 @@ class LearnedPlacer(Placer):
             now_height,
             goal_region=self._region,
             allow_buffer=not self._from_last_buffer(grasp),
+            fingertip_z=release_fingertip_z(grasp.z),
         )
         if self._tries == 2 and d.to == "goal":  # the goal pose was out of reach: try a buffer
             d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height)
@@ -104,4 +105,4 @@ class LearnedPlacer(Placer):
             self._last_buffer = (d.x, d.y)
         if d.to == "bin":
             return Action("place_in_bin", info={"score": d.score, "none_logit": d.none_logit})
-        return Action("place", d.x, d.y, d.yaw, info={"to": d.to, "turn": d.turn, "score": d.score})
+        return Action("place", d.x, d.y, d.yaw, z=d.lift, info={"to": d.to, "turn": d.turn, "score": d.score})

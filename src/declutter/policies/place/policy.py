@@ -28,11 +28,13 @@ from declutter.graphs.perceived import covers
 from declutter.policies.place.configuration import PlaceConfig
 from declutter.policies.place.modeling import PlaceNet, correlate, turn
 from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled
+from declutter.simulation.gripper import gripper_hits
 from declutter.simulation.heightmap import WorkspaceConfig
 from declutter.simulation.robot import Panda
 
 OCCUPIED_HEIGHT = 0.01  # m
 GOAL_TAKEN_CELLS = 6  # network cells of the object on something standing: its goal is taken
+RELEASE_LIFTS = (0.0, 0.02, 0.04)  # m: release heights tried above the usual one
 REGION_MARGIN = 2  # network cells around the matched goal footprint the grasp point may land on
 BUFFER_MARGIN = 2  # cells kept free around a buffer placement
 
@@ -47,6 +49,7 @@ class PlaceDecision:
     score: float = math.nan
     none_logit: float = math.nan
     overlap: float = 0.0
+    lift: float = 0.0  # let go this much higher than grasped (m): the hand clears a tall neighbour
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -115,10 +118,12 @@ class PlacePolicy:
         now_height: np.ndarray,
         goal_region: np.ndarray | None = None,
         allow_buffer: bool = True,
+        fingertip_z: float | None = None,
     ) -> PlaceDecision:
         """Where the object grasped at ``grasp_xy`` (seen then as ``grasp_*``) goes now;
         ``goal_region`` (heightmap-grid bool) is its matched goal object's footprint, if known.
-        ``allow_buffer=False`` places at the best free pose near the goal even if it is taken."""
+        ``allow_buffer=False`` places at the best free pose near the goal even if it is taken;
+        ``fingertip_z`` (the fingertips' height at release) turns on the gripper clearance check."""
         cfg = self.cfg
         goal_feats, goal_occupied = self._goal(goal_color, goal_height)
         row, col = self.cell(*grasp_xy)
@@ -146,13 +151,48 @@ class PlacePolicy:
         if taken and allow_buffer:
             return self._buffer(footprint, now, goal_occupied, grasp_xy, grasp_yaw, float(logits[r, i, j]), none)
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
-        win = np.full_like(score, -np.inf)
-        win[r, max(i - 2, 0) : i + 3, max(j - 2, 0) : j + 3] = score[r, max(i - 2, 0) : i + 3, max(j - 2, 0) : j + 3]
-        _, i, j = np.unravel_index(int(np.argmax(win)), win.shape)
+        r, i, j, lift = self._near_best(score, r, i, j, yaws, now_height, fingertip_z)
         x, y = cell_to_world(i, j, self.workspace, cfg.input_stride)
         return PlaceDecision(
-            "goal", x, y, yaws[r], float(angles[r]), float(logits[r, i, j]), none, float(overlap[r, i, j])
+            "goal", x, y, yaws[r], float(angles[r]), float(logits[r, i, j]), none, float(overlap[r, i, j]), lift
         )
+
+    def _near_best(self, score, r, i, j, yaws, now_height, fingertip_z) -> tuple[int, int, int, float]:
+        """(rotation, row, col, lift): the best-scoring pose within 2 cells and one rotation step
+        of the match whose open gripper, lowered to ``fingertip_z``, touches nothing standing now;
+        failing that, the same a little higher up (``RELEASE_LIFTS``: the object drops a few cm);
+        failing that, or with no height given, the best pose. The hand setting a target down
+        beside a tall neighbour would knock it over."""
+        n = len(yaws)
+        options = []
+        for rr in {r, (r - 1) % n, (r + 1) % n}:
+            if yaws[rr] is None:
+                continue
+            for ii in range(max(i - 2, 0), min(i + 3, score.shape[1])):
+                for jj in range(max(j - 2, 0), min(j + 3, score.shape[2])):
+                    if np.isfinite(score[rr, ii, jj]) or rr == r:
+                        options.append((float(score[rr, ii, jj]), rr, ii, jj))
+        options.sort(key=lambda o: -o[0])
+        best = next(o[1:] for o in options if o[1] == r) + (0.0,)  # the match's own rotation
+        if fingertip_z is None:
+            return best
+        points = self._standing_points(now_height, *cell_to_world(i, j, self.workspace, self.cfg.input_stride))
+        for lift in RELEASE_LIFTS:
+            for _, rr, ii, jj in options:
+                xy = cell_to_world(ii, jj, self.workspace, self.cfg.input_stride)
+                if not gripper_hits(points, xy, yaws[rr], 0.0, 0.0, fingertip_z + lift):
+                    return rr, ii, jj, lift
+        return best
+
+    def _standing_points(self, height: np.ndarray, x: float, y: float, radius: float = 0.25) -> np.ndarray:
+        """(N, 3) world points of the cells standing above the table near (x, y), every 4 mm."""
+        s = self.cfg.input_stride
+        h = height[::s, ::s]
+        rows, cols = np.nonzero(h > OCCUPIED_HEIGHT)
+        b, step = self.workspace.bounds, self.workspace.pixel_size * s
+        px, py = b[0, 0] + (rows + 0.5) * step, b[1, 0] + (cols + 0.5) * step
+        near = (px - x) ** 2 + (py - y) ** 2 < radius**2
+        return np.stack([px[near], py[near], h[rows[near], cols[near]]], axis=1)
 
     def _within(self, logits: np.ndarray, goal_region: np.ndarray) -> np.ndarray:
         """Logits of places whose grasp cell lands on (or next to) the goal footprint; all of
