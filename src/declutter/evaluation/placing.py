@@ -79,7 +79,7 @@ def score_scene(policy: PlacePolicy, path: Path, noise: bool, rng: np.random.Gen
             predicted = pair is not None
             if predicted:
                 paired = pair[0]
-                logits = policy._within(logits, pair[1])
+                logits = policy.within_region(logits, pair[1])
         rec = {
             "scene": path.stem,
             "object": name,

@@ -133,7 +133,7 @@ class PlacePolicy:
         logits = self.net.scores(goal_feats, template, angles).numpy()
         none = float(self.net.none_logit)
         if goal_region is not None:
-            logits = self._within(logits, goal_region)
+            logits = self.within_region(logits, goal_region)
         elif logits.max() < none:
             return PlaceDecision("bin", score=float(logits.max()), none_logit=none)
         # The object's own cells, turned like the template, against what stands there now.
@@ -194,7 +194,7 @@ class PlacePolicy:
         near = (px - x) ** 2 + (py - y) ** 2 < radius**2
         return np.stack([px[near], py[near], h[rows[near], cols[near]]], axis=1)
 
-    def _within(self, logits: np.ndarray, goal_region: np.ndarray) -> np.ndarray:
+    def within_region(self, logits: np.ndarray, goal_region: np.ndarray) -> np.ndarray:
         """Logits of places whose grasp cell lands on (or next to) the goal footprint; all of
         them if the footprint is empty on the network grid."""
         side = self.cfg.grid * self.cfg.input_stride
