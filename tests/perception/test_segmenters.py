@@ -138,3 +138,26 @@ def torch_equal(a, b) -> bool:
     import torch
 
     return bool(torch.equal(a.detach(), b.detach()))
+
+
+def test_a_left_over_object_pairs_with_a_merged_goal_that_has_room_for_it():
+    # Two touching goal objects segmented as one instance: the object the Hungarian pairing
+    # leaves over still gets that goal if it fits in the rest and looks like it; a dissimilar
+    # one, or one with no room left, stays a non-target.
+    from declutter.perception.matching.crops import TopDownScene
+    from declutter.perception.matching.matcher import LearnedMatcher
+
+    z = np.zeros((64, 64))
+    cur = np.full((64, 64), -1, np.int32)
+    cur[5:15, 5:15], cur[30:40, 30:40], cur[50:60, 5:10] = 0, 1, 2  # areas 100, 100, 50
+    goal = np.full((64, 64), -1, np.int32)
+    goal[5:15, 40:60] = 0  # area 200: room for two
+    current, goal_scene = TopDownScene(z, z, cur), TopDownScene(z, z, goal)
+    matcher = LearnedMatcher.__new__(LearnedMatcher)
+    from declutter.perception.matching.matcher import MatcherConfig
+
+    matcher.cfg = MatcherConfig()
+    for sim, expect in (([[1.5, 0.9, 0.9]], {0: 0, 1: 0, 2: None}), ([[1.5, 0.3, 0.1]], {0: 0, 1: None, 2: None})):
+        out = {0: 0, 1: None, 2: None}
+        matcher._pair_into_merged_goals(out, np.array(sim), current, goal_scene, [0], [0, 1, 2])
+        assert out == expect

@@ -18,6 +18,7 @@ DONE_RADIUS = 0.03  # m: and so is a round one whose footprint centre is this ne
 # closer). Round: the goal footprint's axes differ by less than ROUND_ASPECT; an elongated
 # object's overlap also says whether it is turned right.
 ROUND_ASPECT = 0.75
+DONE_INSIDE = 0.85  # share of an object's footprint inside a goal it shares with a neighbour
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 
@@ -37,16 +38,30 @@ class PerceivedScene:
     color: np.ndarray | None = None  # the current image on the heightmap grid (one projection for
     height: np.ndarray | None = None  # every part that decides from this frame)
 
+    def partners(self, i: int) -> list[int]:
+        """The other current objects paired with the goal instance ``i`` is paired with (two
+        touching goal objects the segmenter merged into one instance)."""
+        g = self.match.get(i)
+        return [] if g is None else [j for j, h in self.match.items() if h == g and j != i]
+
+    def goal_region(self, i: int) -> np.ndarray | None:
+        """The footprint ``i`` should go to: its goal instance's, less what its partners cover
+        now (their part of a merged goal); None for a non-target."""
+        g = self.match.get(i)
+        if g is None:
+            return None
+        return (self.goal == g) & ~np.isin(self.current, self.partners(i))
+
     def goal_taken(self, i: int) -> bool:
         """Whether objects still to move now lie on the goal of current instance ``i`` (a
         target): moving it now can only go to a buffer. Placed objects block nothing (goals
-        never overlap; a placed neighbour may graze one)."""
-        g = self.match.get(i)
-        if g is None:
+        never overlap; a placed neighbour may graze one), nor do partners on a merged goal."""
+        region = self.goal_region(i)
+        if region is None:
             return False
-        goal = self.goal == g
-        others = (self.current >= 0) & (self.current != i) & ~np.isin(self.current, list(self.done))
-        return covers(others, goal)
+        skip = list(self.done) + self.partners(i)
+        others = (self.current >= 0) & (self.current != i) & ~np.isin(self.current, skip)
+        return covers(others, region)
 
     def covers_a_goal(self, i: int) -> bool:
         """Whether instance ``i`` lies on the goal of another target not yet placed."""
@@ -86,12 +101,17 @@ def perceive(
         goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
         if cache is not None:
             cache.update(key=key, goal=goal)
-    done = {i for i, g in match.items() if g is not None and at_goal(current == i, goal == g, ws)}
+    shared = {g for g in match.values() if g is not None and list(match.values()).count(g) > 1}
+    done = {i for i, g in match.items() if g is not None and at_goal(current == i, goal == g, ws, shared=g in shared)}
     return PerceivedScene(current, goal, match, done, seg, view.colour, view.height)
 
 
-def at_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig) -> bool:
-    """Whether an object's heightmap footprint sits on its goal footprint (see DONE_IOU, DONE_RADIUS)."""
+def at_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, shared: bool = False) -> bool:
+    """Whether an object's heightmap footprint sits on its goal footprint (see DONE_IOU,
+    DONE_RADIUS). On a ``shared`` goal (merged with a neighbour's) it is enough that the
+    footprint lies within it (``DONE_INSIDE``)."""
+    if shared and footprint.any():
+        return (footprint & goal).sum() / footprint.sum() >= DONE_INSIDE
     union = int((footprint | goal).sum())
     if not union or not footprint.any() or not goal.any():
         return False

@@ -96,8 +96,7 @@ class SequencerInstanceMasks(MaskSource):
         scene = self.sequencer.last_scene
         if scene is None:
             raise RuntimeError("the sequencer has not perceived this frame yet")
-        goal = scene.match.get(obj)
-        return None if goal is None else scene.goal == goal
+        return scene.goal_region(obj)
 
 
 def target_view(obs: Observation, image_mask: np.ndarray, workspace: WorkspaceConfig) -> TargetView:

@@ -1,7 +1,8 @@
 """The learned matcher: MatchNet descriptors of both scenes' objects, one-to-one by the
 Hungarian method. Every goal object is in the current scene, so each goal instance takes
-its best current partner (unless the similarity is below ``min_similarity``); current
-instances left over are the non-targets.
+its best current partner (unless the similarity is below ``min_similarity``); a current
+instance left over still pairs with a goal instance with room for it (two touching goal objects
+the segmenter merged into one); the rest are the non-targets.
 
 The descriptor's few best candidates for each goal instance are checked by template matching
 (the object turned onto the goal instance, colour and height compared): that score is added to
@@ -33,6 +34,11 @@ class MatcherConfig:
     template_weight: float = 1.0
     template_points: int = 250
     template_step_deg: int = 10
+    # A goal instance this much larger than what is paired with it may be two touching objects
+    # the segmenter merged: a current object left over pairs with it too, if it fits in the
+    # rest (``merge_room`` of its own area) and is this similar (well above ``min_similarity``).
+    merge_room: float = 0.6
+    merge_similarity: float = 0.6
 
 
 class LearnedMatcher(Matcher):
@@ -87,8 +93,28 @@ class LearnedMatcher(Matcher):
             for r, k in zip(rows, cols):
                 if similarity[r, k] >= self.model.config.min_similarity:
                     out[c_ids[k]] = g_ids[r]
+            self._pair_into_merged_goals(out, similarity, cur, goal_scene, g_ids, c_ids)
         self.last = {"current": cur, "goal": goal_scene, "similarity": similarity, "goal_ids": g_ids, "ids": c_ids}
         return out
+
+    def _pair_into_merged_goals(self, out, similarity, cur, goal_scene, g_ids, c_ids) -> None:
+        """Pair left-over current objects with goal instances that have room for them (see
+        ``MatcherConfig.merge_room``), most similar first."""
+        c = self.cfg
+        area = {i: int((cur.labels == i).sum()) for i in c_ids}
+        room = {g: int((goal_scene.labels == g).sum()) for g in g_ids}
+        for i, g in out.items():
+            if g is not None:
+                room[g] -= area.get(i, 0)
+        left = [k for k, i in enumerate(c_ids) if out.get(i) is None]
+        for k in sorted(left, key=lambda k: -float(similarity[:, k].max())):
+            fits = [r for r, g in enumerate(g_ids) if room[g] >= c.merge_room * area[c_ids[k]]]
+            if not fits:
+                continue
+            r = max(fits, key=lambda r: similarity[r, k])
+            if similarity[r, k] >= c.merge_similarity:
+                out[c_ids[k]] = g_ids[r]
+                room[g_ids[r]] -= area[c_ids[k]]
 
     def rotations(self, match: dict[int, int | None]) -> dict[int, float]:
         """Planar yaw change (radians) from current to goal of every matched instance of the
