@@ -13,10 +13,11 @@ from declutter.perception.matching.crops import top_down
 from declutter.simulation.heightmap import WorkspaceConfig, project_label_map
 
 DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed,
-DONE_RADIUS = 0.03  # m: and so is a round one whose footprint centre is this near its goal's (a small
-# round object a little off its goal overlaps it less; moving it again would not bring it much
-# closer). Round: the goal footprint's axes differ by less than ROUND_ASPECT; an elongated
-# object's overlap also says whether it is turned right.
+DONE_RADIUS = 0.03  # m: and so is one whose footprint centre is this near its goal's, if it is round or
+# overlaps its goal at least DONE_IOU_NEAR (an object a little off its goal overlaps it less;
+# moving it again would not bring it much closer). Round: the goal footprint's axes differ by
+# less than ROUND_ASPECT; an elongated object's overlap also says whether it is turned right.
+DONE_IOU_NEAR = 0.35
 ROUND_ASPECT = 0.75
 DONE_INSIDE = 0.85  # share of an object's footprint inside a goal it shares with a neighbour
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
@@ -115,13 +116,14 @@ def at_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, shared
     union = int((footprint | goal).sum())
     if not union or not footprint.any() or not goal.any():
         return False
-    if (footprint & goal).sum() / union >= DONE_IOU:
+    iou = (footprint & goal).sum() / union
+    if iou >= DONE_IOU:
         return True
     cells = np.argwhere(goal)
     if len(cells) < 3:
         return False
-    spread = np.sqrt(np.clip(np.linalg.eigvalsh(np.cov(cells.T)), 0.0, None))
-    if spread[0] < ROUND_ASPECT * spread[1]:
-        return False
     offset = np.argwhere(footprint).mean(axis=0) - cells.mean(axis=0)
-    return float(np.hypot(*offset)) * ws.pixel_size <= DONE_RADIUS
+    if float(np.hypot(*offset)) * ws.pixel_size > DONE_RADIUS:
+        return False
+    spread = np.sqrt(np.clip(np.linalg.eigvalsh(np.cov(cells.T)), 0.0, None))
+    return bool(iou >= DONE_IOU_NEAR or spread[0] >= ROUND_ASPECT * spread[1])
