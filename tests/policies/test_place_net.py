@@ -119,7 +119,9 @@ def test_the_hand_is_kept_off_a_tall_neighbour_of_the_goal():
     tall = np.where(ring, 0.08, now)
     d = policy.decide(color, goal_h, color, height, mask, grasp, 0.0, tall, goal_region=goal_h > 0.01, fingertip_z=tip)
     assert d.to == "goal" and d.lift > 0.0
-    points = policy._standing_points(tall, d.x, d.y)
+    from declutter.policies.push_grasp.inputs import standing_points
+
+    points = standing_points(tall, policy.workspace, d.x, d.y)
     assert not gripper_hits(points, (d.x, d.y), d.yaw, 0.0, 0.0, tip + d.lift)
 
 

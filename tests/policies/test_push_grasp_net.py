@@ -100,3 +100,29 @@ def test_replay_samples_by_priority_and_round_trips():
     b1, b2 = buf.sample(2, np.random.default_rng(3)), again.sample(2, np.random.default_rng(3))
     assert torch.equal(b1.inputs, b2.inputs) and torch.equal(b1.actions, b2.actions)
     assert torch.allclose(buf.inputs(np.array([0]))[0, 3], x[0, 3], atol=1e-2)
+
+
+def test_keep_clear_picks_a_grasp_whose_hand_misses_a_tall_neighbour():
+    from declutter.policies.push_grasp.inputs import standing_points
+    from declutter.simulation.gripper import gripper_hits
+    from declutter.simulation.primitives import grasp_target_z
+    from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
+
+    color = np.full((256, 256, 3), 90, np.uint8)
+    height = np.zeros((256, 256), np.float32)
+    height[120:136, 120:136] = 0.03  # the target, 3.2 cm square
+    height[100:156, 160:172] = 0.10  # a 10 cm wall 6 cm beside it, along +y
+    mask = (height > 0.01) & (height < 0.05)
+    q = torch.zeros(2, TINY.rotations, 128, 128)
+    q[1, 0] = 1.0  # the network prefers closing along x...
+    q[1, 4] = 2.0  # ...and most of all along y, the hand swinging over the wall
+    policy = PushGraspPolicy(PushGraspNet(TINY))
+    plain = policy.decide(color, height, mask, q=q)
+    clear = policy.decide(color, height, mask, q=q, keep_clear=True)
+    points = standing_points(height, policy.workspace, clear.x, clear.y, exclude=mask)
+
+    def hits(d):
+        return gripper_hits(points, (d.x, d.y), d.yaw, 0.0, 0.0, grasp_target_z(d.z) - FINGERTIP_BELOW_TARGET)
+
+    assert plain.rotation == 4 and hits(plain)
+    assert clear.primitive == "grasp" and not hits(clear) and clear.rotation == 0

@@ -21,8 +21,8 @@ class LearnedGrasper(Grasper):
     chooses_push = True
     needs_images = True
 
-    def __init__(self, policy: PushGraspPolicy, masks: MaskSource):
-        self.policy, self.masks = policy, masks
+    def __init__(self, policy: PushGraspPolicy, masks: MaskSource, keep_clear: bool = True):
+        self.policy, self.masks, self.keep_clear = policy, masks, keep_clear
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
 
@@ -40,7 +40,9 @@ class LearnedGrasper(Grasper):
         if not view.mask.any():
             return None
         self.memory.update(view.height, obs.holding)
-        d = self.policy.decide(view.color, view.height, view.mask, exclude=self.memory.excluded(obj))
+        d = self.policy.decide(
+            view.color, view.height, view.mask, exclude=self.memory.excluded(obj), keep_clear=self.keep_clear
+        )
         if d.primitive == "push" and not allow_push:
             return None
         self.memory.grasped(obj, d, view.height)

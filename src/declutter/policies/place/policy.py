@@ -27,7 +27,7 @@ import torch
 from declutter.graphs.perceived import covers
 from declutter.policies.place.configuration import PlaceConfig
 from declutter.policies.place.modeling import PlaceNet, correlate, turn
-from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled
+from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled, standing_points
 from declutter.simulation.gripper import gripper_hits
 from declutter.simulation.heightmap import WorkspaceConfig
 from declutter.simulation.robot import Panda
@@ -176,23 +176,15 @@ class PlacePolicy:
         best = next(o[1:] for o in options if o[1] == r) + (0.0,)  # the match's own rotation
         if fingertip_z is None:
             return best
-        points = self._standing_points(now_height, *cell_to_world(i, j, self.workspace, self.cfg.input_stride))
+        points = standing_points(
+            now_height, self.workspace, *cell_to_world(i, j, self.workspace, self.cfg.input_stride)
+        )
         for lift in RELEASE_LIFTS:
             for _, rr, ii, jj in options:
                 xy = cell_to_world(ii, jj, self.workspace, self.cfg.input_stride)
                 if not gripper_hits(points, xy, yaws[rr], 0.0, 0.0, fingertip_z + lift):
                     return rr, ii, jj, lift
         return best
-
-    def _standing_points(self, height: np.ndarray, x: float, y: float, radius: float = 0.25) -> np.ndarray:
-        """(N, 3) world points of the cells standing above the table near (x, y), every 4 mm."""
-        s = self.cfg.input_stride
-        h = height[::s, ::s]
-        rows, cols = np.nonzero(h > OCCUPIED_HEIGHT)
-        b, step = self.workspace.bounds, self.workspace.pixel_size * s
-        px, py = b[0, 0] + (rows + 0.5) * step, b[1, 0] + (cols + 0.5) * step
-        near = (px - x) ** 2 + (py - y) ** 2 < radius**2
-        return np.stack([px[near], py[near], h[rows[near], cols[near]]], axis=1)
 
     def within_region(self, logits: np.ndarray, goal_region: np.ndarray) -> np.ndarray:
         """Logits of places whose grasp cell lands on (or next to) the goal footprint; all of

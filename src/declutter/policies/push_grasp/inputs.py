@@ -54,3 +54,26 @@ def cell_to_world(row: int, col: int, workspace: WorkspaceConfig, stride: int) -
     b = workspace.bounds
     step = workspace.pixel_size * stride
     return float(b[0, 0] + (row + 0.5) * step), float(b[1, 0] + (col + 0.5) * step)
+
+
+def standing_points(
+    height: np.ndarray,
+    workspace: WorkspaceConfig,
+    x: float,
+    y: float,
+    radius: float = 0.25,
+    stride: int = 2,
+    exclude: np.ndarray | None = None,
+    min_height: float = 0.01,
+) -> np.ndarray:
+    """(N, 3) world points of the heightmap cells standing above the table within ``radius`` of
+    (x, y), every ``stride`` cells, outside ``exclude``: obstacles for a gripper check."""
+    h = height[::stride, ::stride]
+    on = h > min_height
+    if exclude is not None:
+        on &= ~exclude[::stride, ::stride]
+    rows, cols = np.nonzero(on)
+    b, step = workspace.bounds, workspace.pixel_size * stride
+    px, py = b[0, 0] + (rows + 0.5) * step, b[1, 0] + (cols + 0.5) * step
+    near = (px - x) ** 2 + (py - y) ** 2 < radius**2
+    return np.stack([px[near], py[near], h[rows[near], cols[near]]], axis=1)

@@ -16,14 +16,17 @@ import torch
 from torch.nn import functional as F
 
 from declutter.policies.push_grasp.configuration import PushGraspConfig
-from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled
+from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled, standing_points
 from declutter.policies.push_grasp.modeling import PushGraspNet
+from declutter.simulation.gripper import gripper_hits
 from declutter.simulation.heightmap import WorkspaceConfig
-from declutter.simulation.primitives import PUSH_LENGTH, grasp_height_for_top
+from declutter.simulation.primitives import PUSH_LENGTH, grasp_height_for_top, grasp_target_z
+from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
 
 PUSH_START_MAX_HEIGHT = 0.012  # m: a push starts on bare table (fingers lowered to ~1 cm)
 PUSH_REACH = 0.10  # m: pushes start within this distance of the target
 FINGER_FOOTPRINT = 0.012  # m: half-size of the closed fingers' footprint at the push start
+CLEAR_CANDIDATES = 200  # best actions checked for a gripper clear of neighbours (keep_clear)
 GRASP_TOP_RADIUS = 0.012  # m: the target's top near the grasp point sets the grasp height
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 
@@ -113,11 +116,15 @@ class PushGraspPolicy:
         rng: np.random.Generator | None = None,
         exclude: np.ndarray | None = None,
         q: torch.Tensor | None = None,
+        keep_clear: bool = False,
     ) -> Decision:
         """Best masked action; with probability ``epsilon`` (drawn from ``rng``) a random valid one.
 
         ``exclude`` (2, rotations, grid, grid) bool marks actions not to repeat (a grasp that
         just failed on an unchanged scene); ``q`` reuses Q-maps already computed for this input.
+        ``keep_clear``: of the ``CLEAR_CANDIDATES`` best actions, the first grasp whose lowered
+        gripper touches no other standing object (or push) is taken: training rewards a held
+        target and nothing else, so the network does not mind a hand that topples a neighbour.
         """
         q = self.q_maps(color, height, mask) if q is None else q
         push_ok, grasp_ok = action_masks(height, mask, self.cfg, self.workspace)
@@ -135,8 +142,28 @@ class PushGraspPolicy:
         else:
             scores = np.where(valid, q.numpy(), -np.inf)
             flat = np.unravel_index(int(np.argmax(scores)), scores.shape)
+            if keep_clear:
+                return self._clear_decision(scores, q, height, mask, flat)
         head, rot, row, col = (int(v) for v in flat)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, explored)
+
+    def _clear_decision(self, scores, q, height, mask, best) -> Decision:
+        flat = scores.reshape(-1)
+        k = min(CLEAR_CANDIDATES, int(np.isfinite(flat).sum()))
+        order = np.argpartition(-flat, k - 1)[:k] if k else np.array([], dtype=int)
+        order = order[np.argsort(-flat[order], kind="stable")]
+        points = None
+        for index in order:
+            head, rot, row, col = (int(v) for v in np.unravel_index(int(index), scores.shape))
+            d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
+            if d.primitive == "push":
+                return d
+            if points is None:
+                points = standing_points(height, self.workspace, d.x, d.y, exclude=mask)
+            if not gripper_hits(points, (d.x, d.y), d.yaw, 0.0, 0.0, grasp_target_z(d.z) - FINGERTIP_BELOW_TARGET):
+                return d
+        head, rot, row, col = (int(v) for v in best)
+        return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
 
     def _decision(self, head, rot, row, col, q, height, mask, explored) -> Decision:
         x, y = cell_to_world(row, col, self.workspace, self.cfg.input_stride)
