@@ -18,3 +18,14 @@ def test_an_elongated_object_turned_wrong_is_not_placed():
     turned = (abs(RR - 100) < 40) & (abs(CC - 100) < 4)
     assert at_goal(bar, bar, WS) and not at_goal(turned, bar, WS)
     assert not at_goal(np.zeros_like(bar), bar, WS)
+
+
+def test_a_small_unpaired_piece_touching_a_paired_object_is_a_fragment():
+    from declutter.graphs.perceived import fragments
+
+    labels = np.full((256, 256), -1, np.int32)
+    labels[100:130, 100:110] = 0  # a screwdriver's handle, paired
+    labels[130:138, 102:108] = 1  # its tip, split off and unpaired
+    labels[200:230, 200:230] = 2  # an unpaired object on its own: a non-target
+    labels[60:68, 60:68] = 3  # a small unpaired object touching nothing
+    assert fragments(labels, {0: 5, 1: None, 2: None, 3: None}) == {1}

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from declutter.agents.base import Observation
 from declutter.graphs.scene_graph import GraphConfig, Instances, SceneGraph, SceneGraphBuilder
@@ -20,6 +21,7 @@ DONE_RADIUS = 0.03  # m: and so is one whose footprint centre is this near its g
 DONE_IOU_NEAR = 0.35
 ROUND_ASPECT = 0.75
 DONE_INSIDE = 0.85  # share of an object's footprint inside a goal it shares with a neighbour
+FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object are part of it
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 
@@ -38,6 +40,7 @@ class PerceivedScene:
     image_labels: np.ndarray | None = None  # the current image's segmentation (camera pixels)
     color: np.ndarray | None = None  # the current image on the heightmap grid (one projection for
     height: np.ndarray | None = None  # every part that decides from this frame)
+    fragments: set[int] = field(default_factory=set)  # unpaired pieces of a paired object: not moved
 
     def partners(self, i: int) -> list[int]:
         """The other current objects paired with the goal instance ``i`` is paired with (two
@@ -104,7 +107,23 @@ def perceive(
             cache.update(key=key, goal=goal)
     shared = {g for g in match.values() if g is not None and list(match.values()).count(g) > 1}
     done = {i for i, g in match.items() if g is not None and at_goal(current == i, goal == g, ws, shared=g in shared)}
-    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height)
+    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, fragments(current, match))
+
+
+def fragments(current: np.ndarray, match: dict[int, int | None]) -> set[int]:
+    """Unpaired instances smaller than ``FRAGMENT_CELLS`` that touch a larger paired one: a piece
+    the segmenter split off an object (a screwdriver's tip), not a non-target to bin."""
+    out = set()
+    for i, g in match.items():
+        piece = current == i
+        if g is not None or not 0 < piece.sum() < FRAGMENT_CELLS:
+            continue
+        ring = ndimage.binary_dilation(piece, iterations=2) & ~piece
+        for j in np.unique(current[ring]):
+            if j >= 0 and match.get(int(j)) is not None and (current == j).sum() > piece.sum():
+                out.add(i)
+                break
+    return out
 
 
 def at_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, shared: bool = False) -> bool:

@@ -90,7 +90,7 @@ class GraphSequencer(Sequencer):
 
     def rank(self, scene: PerceivedScene) -> list[int]:
         builder = scene.current_builder(self.cfg.workspace, self.cfg.graph)
-        candidates = [i for i in builder.inst.ids if i not in scene.done]
+        candidates = [i for i in builder.inst.ids if i not in scene.done and i not in scene.fragments]
         if not candidates:
             return []
         accessible = builder.graph().accessible()

@@ -18,9 +18,9 @@ from torch.nn import functional as F
 from declutter.policies.push_grasp.configuration import PushGraspConfig
 from declutter.policies.push_grasp.inputs import cell_to_world, network_input, pooled, standing_points
 from declutter.policies.push_grasp.modeling import PushGraspNet
-from declutter.simulation.gripper import gripper_hits
+from declutter.simulation.gripper import FINGER_INNER, gripper_hits
 from declutter.simulation.heightmap import WorkspaceConfig
-from declutter.simulation.primitives import PUSH_LENGTH, grasp_height_for_top, grasp_target_z
+from declutter.simulation.primitives import PUSH_LENGTH, grasp_height_for_top, grasp_target_z, push_path
 from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
 
 PUSH_START_MAX_HEIGHT = 0.012  # m: a push starts on bare table (fingers lowered to ~1 cm)
@@ -122,9 +122,10 @@ class PushGraspPolicy:
 
         ``exclude`` (2, rotations, grid, grid) bool marks actions not to repeat (a grasp that
         just failed on an unchanged scene); ``q`` reuses Q-maps already computed for this input.
-        ``keep_clear``: of the ``CLEAR_CANDIDATES`` best actions, the first grasp whose lowered
-        gripper touches no other standing object (or push) is taken: training rewards a held
-        target and nothing else, so the network does not mind a hand that topples a neighbour.
+        ``keep_clear``: of the ``CLEAR_CANDIDATES`` best actions, the first whose gripper meets
+        no other standing object is taken (see ``_hits``): training rewards a held target and
+        a changed scene, nothing else, so the network does not mind a hand that topples a
+        neighbour.
         """
         q = self.q_maps(color, height, mask) if q is None else q
         push_ok, grasp_ok = action_masks(height, mask, self.cfg, self.workspace)
@@ -156,14 +157,34 @@ class PushGraspPolicy:
         for index in order:
             head, rot, row, col = (int(v) for v in np.unravel_index(int(index), scores.shape))
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
-            if d.primitive == "push":
-                return d
             if points is None:
-                points = standing_points(height, self.workspace, d.x, d.y, exclude=mask)
-            if not gripper_hits(points, (d.x, d.y), d.yaw, 0.0, 0.0, grasp_target_z(d.z) - FINGERTIP_BELOW_TARGET):
+                points = standing_points(height, self.workspace, d.x, d.y, radius=0.35, exclude=mask)
+            if not self._hits(points, d):
                 return d
         head, rot, row, col = (int(v) for v in best)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
+
+    @staticmethod
+    def _hits(points: np.ndarray, d: Decision) -> bool:
+        """Whether the gripper of decision ``d`` meets a standing neighbour: a grasp's open
+        gripper lowered onto the target; a push's hand and wrist (its closed fingers are meant
+        to touch) at the start, middle and end of the stroke."""
+        if d.primitive == "grasp":
+            return gripper_hits(points, (d.x, d.y), d.yaw, 0.0, 0.0, grasp_target_z(d.z) - FINGERTIP_BELOW_TARGET)
+        start, end, finger_yaw, z = push_path(d.x, d.y, d.yaw)
+        tip = z - FINGERTIP_BELOW_TARGET
+        return any(
+            gripper_hits(
+                points,
+                (start[0] + f * (end[0] - start[0]), start[1] + f * (end[1] - start[1])),
+                finger_yaw,
+                0.0,
+                0.0,
+                tip,
+                FINGER_INNER,
+            )
+            for f in (0.0, 0.5, 1.0)
+        )
 
     def _decision(self, head, rot, row, col, q, height, mask, explored) -> Decision:
         x, y = cell_to_world(row, col, self.workspace, self.cfg.input_stride)
