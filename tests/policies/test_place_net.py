@@ -112,12 +112,15 @@ def test_the_hand_is_kept_off_a_tall_neighbour_of_the_goal():
         color, goal_h, color, height, mask, grasp, 0.0, now, goal_region=goal_h > 0.01, fingertip_z=tip
     )
     assert free.to == "goal" and free.lift == 0.0  # nothing stands near the goal
-    # An 8 cm wall around the goal block, 8-10 cm from its centre: beyond the fingers, under
-    # the hand at the usual height, so the object is let go higher up.
+    # An 8 cm wall 8.6-10 cm around the goal's centre: beyond the fingers, under the hand at the
+    # usual height, so the object is let go higher up. The matched footprint is the goal's
+    # centre, so every pose the untrained network may pick lies within 1.2 cm of it.
     rr, cc = np.mgrid[0:256, 0:256]
-    ring = (np.hypot(rr - 170, cc - 170) > 40) & (np.hypot(rr - 170, cc - 170) < 50)  # 2 mm cells
+    ring = (np.hypot(rr - 170, cc - 170) > 43) & (np.hypot(rr - 170, cc - 170) < 50)  # 2 mm cells
     tall = np.where(ring, 0.08, now)
-    d = policy.decide(color, goal_h, color, height, mask, grasp, 0.0, tall, goal_region=goal_h > 0.01, fingertip_z=tip)
+    centre = np.zeros_like(mask)
+    centre[168:172, 168:172] = True
+    d = policy.decide(color, goal_h, color, height, mask, grasp, 0.0, tall, goal_region=centre, fingertip_z=tip)
     assert d.to == "goal" and d.lift > 0.0
     from declutter.policies.push_grasp.inputs import standing_points
 
