@@ -29,7 +29,7 @@ from tqdm import tqdm
 from declutter.agents.base import Observation
 from declutter.evaluation.perception import copy_aware_correct
 from declutter.evaluation.runner import atomic_write, dumps
-from declutter.perception.data import generate, load_scene, scene_files
+from declutter.perception.data import SceneRecord, generate, load_scene, scene_files
 from declutter.policies.place.policy import PlacePolicy, current_input, goal_input
 from declutter.policies.push_grasp.inputs import cell_to_world
 from declutter.simulation.heightmap import project_label_map
@@ -40,10 +40,9 @@ MATCH_CM = 5.0
 MATCHERS = ("learned", "none")
 
 
-def goal_pairs(path: Path, matcher, ws) -> dict[int, tuple[int, np.ndarray] | None]:
+def goal_pairs(r: SceneRecord, matcher, ws) -> dict[int, tuple[int, np.ndarray] | None]:
     """Start object index -> (the goal object ``matcher`` pairs it with, that object's heightmap
     footprint), None for a non-target; from the scene's images and simulator masks."""
-    r = load_scene(path)
     obs = Observation(r.start_rgb, r.start_depth, r.goal_rgb, r.goal_depth, r.intrinsics, r.extrinsics, holding=False)
     matcher.reset()
     match = matcher.match(obs, r.start_seg.astype(np.int32), r.goal_seg.astype(np.int32))
@@ -57,8 +56,9 @@ def score_scene(policy: PlacePolicy, path: Path, noise: bool, rng: np.random.Gen
     interchangeable (the goal image cannot tell them apart): an object placed on the goal of
     another copy of its model is judged against that goal."""
     ws, cfg = policy.workspace, policy.cfg
-    scene = project_scene(path, noise, rng, compact=False)
-    pairs = goal_pairs(path, matcher, ws) if matcher is not None else None
+    record = load_scene(path)
+    scene = project_scene(record, noise, rng, compact=False)
+    pairs = goal_pairs(record, matcher, ws) if matcher is not None else None
     goal_feats = policy.net.goal_features(goal_input(scene.goal_color, scene.goal_height, cfg))
     angles = torch.tensor(cfg.angles(cfg.inference_rotations), dtype=torch.float32)
     goals = [g for g in range(len(scene.names)) if scene.is_target[g]]

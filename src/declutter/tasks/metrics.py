@@ -83,7 +83,10 @@ def is_complete(world: World, ep: Episode) -> bool:
     """Every goal filled within 5 cm by its object (or a copy of it) and every other object in
     the bin."""
     fillers = goal_fillers(world, ep)
-    errs = filled_errors(world, ep, fillers)
+    return _complete(world, ep, fillers, filled_errors(world, ep, fillers))
+
+
+def _complete(world: World, ep: Episode, fillers: dict[int, int], errs: dict[int, tuple[float, float]]) -> bool:
     used = set(fillers.values())
     return all(d < COMPLETION_RADIUS for d, _ in errs.values()) and all(
         world.in_bin(b) for b in ep.bodies if b not in used
@@ -146,11 +149,12 @@ def episode_metrics(world: World, ep: Episode) -> EpisodeMetrics:
     """Errors of whatever fills each goal (copies of a model are interchangeable, see
     :func:`goal_fillers`); the objects that fill no goal count as the non-targets."""
     fillers = goal_fillers(world, ep)
-    errs = list(filled_errors(world, ep, fillers).values())
+    by_goal = filled_errors(world, ep, fillers)
+    errs = list(by_goal.values())
     rot = [r for _, r in errs if not math.isnan(r)]
     rest = [b for b in ep.bodies if b not in set(fillers.values())]
     return EpisodeMetrics(
-        completed=is_complete(world, ep),
+        completed=_complete(world, ep, fillers, by_goal),
         position_error_cm=float(np.mean([d for d, _ in errs]) * 100) if errs else 0.0,
         rotation_error_deg=float(np.mean(rot)) if rot else math.nan,
         targets_placed=int(sum(d < COMPLETION_RADIUS for d, _ in errs)),

@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from declutter.perception.data import load_scene, scene_files, split_held_out
+from declutter.perception.data import SceneRecord, load_scene, scene_files, split_held_out
 from declutter.perception.depth_noise import add_depth_noise
 from declutter.policies.place.configuration import PlaceConfig
 from declutter.policies.place.modeling import PlaceNet
@@ -104,12 +104,12 @@ class ProjectedScene:
 
 
 def project_scene(
-    path: Path, noise: bool, rng: np.random.Generator | None = None, compact: bool = True
+    path: Path | SceneRecord, noise: bool, rng: np.random.Generator | None = None, compact: bool = True
 ) -> ProjectedScene:
-    """Both images of a scene file on the heightmap grid; ``compact`` stores heights as float16
-    and labels as int8 (the training cache holds a thousand scenes)."""
+    """Both images of a scene file (or of one already loaded) on the heightmap grid; ``compact``
+    stores heights as float16 and labels as int8 (the training cache holds a thousand scenes)."""
     ws = WorkspaceConfig()
-    r = load_scene(path)
+    r = path if isinstance(path, SceneRecord) else load_scene(path)
     start_depth = add_depth_noise(r.start_depth, rng) if noise else r.start_depth
     goal_depth = add_depth_noise(r.goal_depth, rng) if noise else r.goal_depth
     color, height, labels = project_heightmap(
