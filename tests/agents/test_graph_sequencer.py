@@ -83,3 +83,16 @@ def test_target_that_blocks_nothing_waits_for_its_goal():
     current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.12, 0.02, 3))
     goal = _map((0.5, -0.15, 0.02, 1), (0.5, -0.12, 0.02, 3))
     assert not PerceivedScene(current, goal, {1: 1, 3: 3}, done={3}).goal_taken(1)
+
+
+def test_a_non_target_in_nobodys_way_waits_for_the_targets():
+    # Non-target 2 blocks neither a path nor a goal: the target goes first, though taking 2
+    # away leaves the graph that equals the goal's (the bin is for good; the matcher may yet
+    # pair it).
+    current = _map((0.6, 0.2, 0.02, 1), (0.4, -0.2, 0.02, 2))
+    goal = _map((0.6, 0.0, 0.02, 1))
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set())
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [1, 2]
+    # On the target's goal it goes, and the target waits for its goal to clear.
+    blocking = _map((0.6, 0.2, 0.02, 1), (0.6, 0.0, 0.03, 2))
+    assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(blocking, goal, {1: 1, 2: None}, set())) == [2]

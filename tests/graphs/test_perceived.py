@@ -29,3 +29,18 @@ def test_a_small_unpaired_piece_touching_a_paired_object_is_a_fragment():
     labels[200:230, 200:230] = 2  # an unpaired object on its own: a non-target
     labels[60:68, 60:68] = 3  # a small unpaired object touching nothing
     assert fragments(labels, {0: 5, 1: None, 2: None, 3: None}) == {1}
+
+
+def test_a_goal_is_unfilled_when_nothing_is_paired_with_it_or_covers_it():
+    from declutter.graphs.perceived import unfilled_goals
+
+    goal = np.full((256, 256), -1, np.int32)
+    goal[10:30, 10:30] = 0  # paired with current 5
+    goal[50:70, 50:70] = 1  # nobody's, bare: unfilled
+    goal[100:110, 100:120] = 2  # a piece split off goal object 0's neighbour, covered now
+    current = np.full((256, 256), -1, np.int32)
+    current[10:30, 10:30] = 5
+    current[98:112, 98:122] = 6
+    current[200:220, 200:220] = 7  # a left-over object elsewhere
+    assert unfilled_goals(current, goal, {5: 0, 6: None, 7: None}) == [1]
+    assert unfilled_goals(current, goal, {5: 0, 6: 2, 7: 1}) == []

@@ -161,3 +161,18 @@ def test_a_left_over_object_pairs_with_a_merged_goal_that_has_room_for_it():
         out = {0: 0, 1: None, 2: None}
         matcher._pair_into_merged_goals(out, np.array(sim), current, goal_scene, [0], [0, 1, 2])
         assert out == expect
+
+
+def test_left_overs_pair_only_with_unfilled_goals_and_above_the_loose_threshold():
+    # The end-of-episode pairing: Hungarian over the left-over objects and the given goals only,
+    # at the looser ``leftover_similarity``; far below it an object stays a non-target.
+    from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
+
+    matcher = LearnedMatcher.__new__(LearnedMatcher)
+    matcher.cfg = MatcherConfig(leftover_similarity=-0.5)
+    sim = np.array([[1.2, 0.1, -0.2, 0.0], [0.0, -0.3, -0.9, 0.4], [0.0, 0.0, 0.0, 0.9]])
+    matcher.last = {"similarity": sim, "goal_ids": [7, 8, 9], "ids": [0, 1, 2, 3]}
+    assert matcher.pair_leftovers([1, 2], [8]) == {1: 8}  # 1 fits 8 better than 2 does
+    assert matcher.pair_leftovers([2], [8]) == {}  # -0.9: too unlike
+    assert matcher.pair_leftovers([1, 2], []) == {}
+    assert matcher.pair_leftovers([1, 2], [7, 8]) == {2: 7, 1: 8}  # the best total, not greedy

@@ -116,5 +116,5 @@ class ModularAgent(Agent):
     def _grasping(self, obs: Observation, obj, action: Action) -> Action:
         """A placer that works from pixels remembers what the robot saw as it grasped."""
         if action.primitive == "grasp" and hasattr(self.placer, "observe_grasp"):
-            self.placer.observe_grasp(obs, obj, action)
+            action = self.placer.observe_grasp(obs, obj, action) or action
         return action

@@ -12,7 +12,13 @@ from declutter.simulation.camera import CameraImage
 from declutter.simulation.objects import ObjectModel
 from declutter.simulation.primitives import Primitives
 from declutter.simulation.world import PhysicsBlowUp, World
-from declutter.tasks.metrics import episode_metrics, is_complete, planning_step_lower_bound, unfinished_objects
+from declutter.tasks.metrics import (
+    episode_metrics,
+    is_complete,
+    placements,
+    planning_step_lower_bound,
+    unfinished_objects,
+)
 from declutter.tasks.scene import Episode, SceneRejected, SceneSampler
 from declutter.tasks.settings import TaskSetting
 
@@ -147,6 +153,7 @@ def run_episode(
         density=ep.density,
         swaps=len(ep.swap_pairs),
         unfinished=unfinished_objects(world, ep),
+        placements=placements(world, ep),
         decision_s=decide_s,
         sim_steps=world.sim_steps - sim0,
         wall_time_s=time.time() - t0,

@@ -30,11 +30,11 @@ from declutter.agents.base import Observation
 from declutter.evaluation.perception import copy_aware_correct
 from declutter.evaluation.runner import atomic_write, dumps
 from declutter.perception.data import SceneRecord, generate, load_scene, scene_files
-from declutter.policies.place.policy import PlacePolicy, current_input, goal_input
+from declutter.policies.place.policy import PlacePolicy, carry, current_input, goal_input, grasp_point
 from declutter.policies.push_grasp.inputs import cell_to_world
 from declutter.simulation.heightmap import project_label_map
 from declutter.tasks.metrics import yaw_error_deg
-from declutter.training.place import carry, grasp_point, project_scene
+from declutter.training.place import project_scene
 
 MATCH_CM = 5.0
 MATCHERS = ("learned", "none")

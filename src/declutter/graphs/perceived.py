@@ -24,6 +24,7 @@ DONE_INSIDE = 0.85  # share of an object's footprint inside a goal it shares wit
 FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object are part of it
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
+UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
 
 
 def covers(mask: np.ndarray, goal: np.ndarray) -> bool:
@@ -105,9 +106,35 @@ def perceive(
         goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
         if cache is not None:
             cache.update(key=key, goal=goal)
+    done = placed(current, goal, match, ws)
+    pieces = fragments(current, match)
+    if all(i in done for i, g in match.items() if g is not None):
+        extra = matcher.pair_leftovers(
+            [i for i, g in match.items() if g is None and i not in pieces], unfilled_goals(current, goal, match)
+        )
+        if extra:
+            match = {**match, **extra}
+            done = placed(current, goal, match, ws)
+            pieces = fragments(current, match)
+    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces)
+
+
+def placed(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], ws: WorkspaceConfig) -> set[int]:
+    """The paired current instances that sit at their goal (see ``at_goal``)."""
     shared = {g for g in match.values() if g is not None and list(match.values()).count(g) > 1}
-    done = {i for i, g in match.items() if g is not None and at_goal(current == i, goal == g, ws, shared=g in shared)}
-    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, fragments(current, match))
+    return {i for i, g in match.items() if g is not None and at_goal(current == i, goal == g, ws, shared=g in shared)}
+
+
+def unfilled_goals(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None]) -> list[int]:
+    """Goal instances paired with no current object and mostly bare now (a piece the segmenter
+    split off a goal object is covered by that object once it is placed)."""
+    paired = set(match.values())
+    out = []
+    for g in np.unique(goal):
+        cells = goal == g
+        if g >= 0 and int(g) not in paired and (cells & (current >= 0)).sum() < UNFILLED_COVER * cells.sum():
+            out.append(int(g))
+    return out
 
 
 def fragments(current: np.ndarray, match: dict[int, int | None]) -> set[int]:

@@ -42,6 +42,12 @@ class Matcher(ABC):
         ``current_view``: the current image and ``current`` already projected top-down
         (a ``TopDownScene``), if the caller has it."""
 
+    def pair_leftovers(self, leftovers: list[int], goals: list[int]) -> dict[int, int]:
+        """A looser second pairing, from the last :meth:`match`, of current instances it left
+        unpaired with goal instances nothing fills (see ``graphs.perceived.perceive``: asked only
+        once every paired object is placed). None by default: a matcher that is sure pairs all."""
+        return {}
+
 
 def instance_ids(segmentation: np.ndarray) -> list[int]:
     return [int(i) for i in np.unique(segmentation) if i >= 0]

@@ -165,6 +165,22 @@ def episode_metrics(world: World, ep: Episode) -> EpisodeMetrics:
     )
 
 
+def placements(world: World, ep: Episode) -> list[dict]:
+    """For error analysis: per goal, the model that should fill it and the errors of what does."""
+    fillers = goal_fillers(world, ep)
+    out = []
+    for owner, (dist, rot) in filled_errors(world, ep, fillers).items():
+        out.append(
+            {
+                "object": ep.model_of(owner).name,
+                "position_error_cm": round(dist * 100, 2),
+                "rotation_error_deg": None if math.isnan(rot) else round(rot, 1),
+                "tipped": world.tilt_deg(fillers[owner]) > 45.0,
+            }
+        )
+    return out
+
+
 def unfinished_objects(world: World, ep: Episode) -> list[dict]:
     """For failure analysis: each goal left unfilled (described by the object that should fill
     it) and each object that fills no goal and is out of the bin."""

@@ -25,7 +25,7 @@ from declutter.perception.data import SceneRecord, load_scene, scene_files, spli
 from declutter.perception.depth_noise import add_depth_noise
 from declutter.policies.place.configuration import PlaceConfig
 from declutter.policies.place.modeling import PlaceNet
-from declutter.policies.place.policy import current_input, goal_input
+from declutter.policies.place.policy import carry, current_input, goal_input, grasp_point
 from declutter.policies.pretrained import JsonConfig
 from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
 from declutter.tasks.metrics import yaw_error_deg
@@ -67,22 +67,6 @@ def _cell(ws: WorkspaceConfig, cfg: PlaceConfig, x: float, y: float) -> tuple[in
     b, step = ws.bounds, ws.pixel_size * cfg.input_stride
     r, c = int((x - b[0, 0]) // step), int((y - b[1, 0]) // step)
     return (r, c) if 0 <= r < cfg.grid and 0 <= c < cfg.grid else None
-
-
-def carry(point: np.ndarray, frm: np.ndarray, to: np.ndarray, turn: float) -> np.ndarray:
-    """Where ``point`` goes under the planar rigid motion that takes ``frm`` to ``to`` and turns
-    by ``turn`` about it."""
-    c, s = math.cos(turn), math.sin(turn)
-    d = point - frm
-    return to + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
-
-
-def grasp_point(mask: np.ndarray, ws: WorkspaceConfig, offset=(0.0, 0.0)) -> np.ndarray:
-    """The object's cell (world x, y) nearest to its mask centroid moved by ``offset``: grasp
-    points lie on the object."""
-    xy = np.stack(ws.to_world(*np.nonzero(mask)), axis=1)
-    aim = xy.mean(axis=0) + offset
-    return xy[int(np.argmin(np.linalg.norm(xy - aim, axis=1)))]
 
 
 @dataclass

@@ -21,8 +21,8 @@ class LearnedGrasper(Grasper):
     chooses_push = True
     needs_images = True
 
-    def __init__(self, policy: PushGraspPolicy, masks: MaskSource, keep_clear: bool = True):
-        self.policy, self.masks, self.keep_clear = policy, masks, keep_clear
+    def __init__(self, policy: PushGraspPolicy, masks: MaskSource, keep_clear: bool = True, centre: bool = True):
+        self.policy, self.masks, self.keep_clear, self.centre = policy, masks, keep_clear, centre
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
 
@@ -41,7 +41,12 @@ class LearnedGrasper(Grasper):
             return None
         self.memory.update(view.height, obs.holding)
         d = self.policy.decide(
-            view.color, view.height, view.mask, exclude=self.memory.excluded(obj), keep_clear=self.keep_clear
+            view.color,
+            view.height,
+            view.mask,
+            exclude=self.memory.excluded(obj),
+            keep_clear=self.keep_clear,
+            centre=self.centre,
         )
         if d.primitive == "push" and not allow_push:
             return None

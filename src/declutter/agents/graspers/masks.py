@@ -45,6 +45,11 @@ class MaskSource(ABC):
         is a non-target (nothing in the goal image is it). The placer needs it; graspers do not."""
         raise NotImplementedError(f"{self.name} masks do not know which goal object is which")
 
+    def goal_turn(self, obs: Observation, obj) -> float | None:
+        """The planar turn (rad) that takes ``obj`` to its goal pose, as perception estimates
+        it; None where it has no estimate."""
+        return None
+
 
 class OracleBodyMasks(MaskSource):
     """The simulator's mask of a body (privileged: an oracle part)."""
@@ -97,6 +102,14 @@ class SequencerInstanceMasks(MaskSource):
         if scene is None:
             raise RuntimeError("the sequencer has not perceived this frame yet")
         return scene.goal_region(obj)
+
+    def goal_turn(self, obs: Observation, obj) -> float | None:
+        """The matcher's own rotation estimate (colour and height turned onto the goal
+        instance), if the sequencer's matcher makes one."""
+        scene, rotations = self.sequencer.last_scene, getattr(self.sequencer.matcher, "rotations", None)
+        if scene is None or rotations is None or scene.match.get(obj) is None:
+            return None
+        return rotations({obj: scene.match[obj]}).get(obj)
 
 
 def target_view(obs: Observation, image_mask: np.ndarray, workspace: WorkspaceConfig) -> TargetView:

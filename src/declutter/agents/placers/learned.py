@@ -10,18 +10,35 @@ kept for a mask source that cannot tell (``use_matching=False``).
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from declutter.agents.base import Action, Observation, Placer
 from declutter.agents.graspers.masks import MaskSource, TargetView
-from declutter.policies.place.policy import PlacePolicy
+from declutter.policies.place.policy import PlacePolicy, grasp_point, wrist_yaw
 from declutter.simulation.heightmap import project_heightmap
 from declutter.simulation.primitives import normalize_grasp_yaw, release_fingertip_z
+from declutter.simulation.robot import WRIST_YAW_WINDOW, Panda
 
 BUFFER_LOOP_RADIUS = 0.04  # m
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
+
+
+def grasp_yaw_for_turn(yaw: float, turn: float) -> float:
+    """Of ``yaw`` and the same grasp half a turn round (both inside the wrist's window), the one
+    that leaves the wrist most room to turn the object by ``turn`` afterwards."""
+    best, room = yaw, -math.inf
+    for y in (yaw, yaw + math.pi, yaw - math.pi):
+        if not Panda.wrist_can_turn_to(y):
+            continue
+        end = wrist_yaw(y, turn)
+        margin = -1.0 if end is None else min(end - WRIST_YAW_WINDOW[0], WRIST_YAW_WINDOW[1] - end)
+        if margin > room:
+            best, room = y, margin
+    return best
 
 
 class LearnedPlacer(Placer):
@@ -43,18 +60,28 @@ class LearnedPlacer(Placer):
         self.masks.reset(ground_truth)
         self._grasp: tuple[TargetView, Action] | None = None
         self._goal: tuple | None = None
-        self._region, self._matched = None, True
+        self._region, self._matched, self._turn_prior = None, True, None
         self._tries = 0
+        self._failed_turns: list[float] = []
         self._last_buffer: tuple[float, float] | None = None
 
-    def observe_grasp(self, obs: Observation, obj, action: Action) -> None:
+    def observe_grasp(self, obs: Observation, obj, action: Action) -> Action:
         """The view and grasp the next place starts from (called by the agent as it grasps),
-        and the footprint of the goal object matched to the grasped one (None: a non-target)."""
+        and the footprint of the goal object matched to the grasped one (None: a non-target).
+
+        Returns the grasp to execute: the same grasp, its wrist yaw perhaps half a turn
+        round (the fingers cannot tell), so that the turn the matcher expects at the goal is
+        one the wrist can make (``grasp_yaw_for_turn``)."""
         ws = self.policy.workspace
-        self._grasp = (self.masks.view(obs, obj, ws), action)
         self._region = self.masks.goal_region(obs, obj, ws) if self.use_matching else None
         self._matched = self._region is not None or not self.use_matching
+        self._turn_prior = self.masks.goal_turn(obs, obj) if self.use_matching and self._matched else None
+        if self._turn_prior is not None:
+            action = replace(action, yaw=grasp_yaw_for_turn(normalize_grasp_yaw(action.yaw), self._turn_prior))
+        self._grasp = (self.masks.view(obs, obj, ws), action)
         self._tries = 0
+        self._failed_turns: list[float] = []
+        return action
 
     def _goal_view(self, obs: Observation):
         if self._goal is None or self._goal[0] is not obs.goal_depth:
@@ -79,12 +106,14 @@ class LearnedPlacer(Placer):
         # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
         grasp_yaw = normalize_grasp_yaw(grasp.yaw)
         self._tries += 1
-        if self._tries > 2:  # two places could not be executed: give up on this object
-            return Action("place_in_bin", info={"why": "place failed twice"})
+        if self._tries > 3:  # three places could not be executed: give up on this object
+            return Action("place_in_bin", info={"why": "place failed three times"})
         goal_color, goal_height = self._goal_view(obs)
         # What stands on the table now: the grasp-time view without the grasped object. The live
         # view shows the hand and the held object over the grasp point, on what may be its goal.
         now_height = np.where(view.mask, 0.0, view.height)
+        # The template is centred on the object, as in training, wherever it was grasped.
+        anchor = grasp_point(view.mask, self.policy.workspace) if view.mask.any() else None
         d = self.policy.decide(
             goal_color,
             goal_height,
@@ -97,9 +126,14 @@ class LearnedPlacer(Placer):
             goal_region=self._region,
             allow_buffer=not self._from_last_buffer(grasp),
             fingertip_z=release_fingertip_z(grasp.z),
+            anchor_xy=anchor,
+            turn_prior=self._turn_prior,
+            avoid_turns=self._failed_turns,
         )
-        if self._tries == 2 and d.to == "goal":  # the goal pose was out of reach: try a buffer
-            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height)
+        if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
+            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor)
+        if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
+            self._failed_turns.append(d.turn)
         self.last = d.to_dict()
         if d.to == "buffer":
             self._last_buffer = (d.x, d.y)

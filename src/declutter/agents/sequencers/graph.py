@@ -27,6 +27,11 @@ def ged_similarity(ged: float, n1: int, n2: int) -> float:
     return float(np.exp(-ged / ((n1 + n2) / 2.0)))
 
 
+def robot_neighbours(graph: SceneGraph) -> set[int]:
+    """Instance ids a straight, free path joins to the robot vertex."""
+    return {graph.ids[v] for v in np.flatnonzero(graph.adjacency[0]) if v != 0}
+
+
 class GraphScorer(ABC):
     name = "scorer"
 
@@ -93,7 +98,9 @@ class GraphSequencer(Sequencer):
         candidates = [i for i in builder.inst.ids if i not in scene.done and i not in scene.fragments]
         if not candidates:
             return []
-        accessible = builder.graph().accessible()
+        full = builder.graph()
+        accessible, reach = full.accessible(), robot_neighbours(full)
+        without = [builder.graph(removed=i) for i in candidates]
         if self.scorer is None:
             score = self.rng.random(len(candidates))
         else:
@@ -101,12 +108,25 @@ class GraphSequencer(Sequencer):
             if self._goal_cache[0] != key:
                 self._goal_cache = (key, scene.goal_graph(self.cfg.workspace, self.cfg.graph))
             goal = self._goal_cache[1]
-            score = self.scorer.similarity([builder.graph(removed=i) for i in candidates], goal)
+            score = self.scorer.similarity(without, goal)
         taken = [scene.goal_taken(i) for i in candidates]
+        # A non-target in nobody's way (it lies on no goal and its removal opens no target a
+        # straight path from the robot) waits until the targets are placed: the bin is for
+        # good, and with fewer objects about the matcher may yet find it a goal (``perceive``).
+        targets = {i for i in candidates if scene.match.get(i) is not None}
+        later = [
+            scene.match.get(i) is None
+            and not scene.covers_a_goal(i)
+            and not (robot_neighbours(without[k]) & targets) - reach
+            for k, i in enumerate(candidates)
+        ]
         self.last = {"candidates": candidates, "score": np.asarray(score).tolist(), "goal_taken": taken}
         # A target whose goal is covered can only go to a buffer: it comes after the others, in
         # score order, and only if it covers another goal itself (a swap cycle); one that blocks
         # nothing waits for its goal to clear, so no target is shuttled between buffers.
-        ranked = sorted(range(len(candidates)), key=lambda k: (taken[k], -score[k], candidates[k] not in accessible, k))
+        ranked = sorted(
+            range(len(candidates)),
+            key=lambda k: (taken[k], later[k], -score[k], candidates[k] not in accessible, k),
+        )
         keep = [k for k in ranked if not taken[k] or scene.covers_a_goal(candidates[k])]
         return [candidates[k] for k in (keep or ranked)]

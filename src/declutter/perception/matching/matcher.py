@@ -39,6 +39,10 @@ class MatcherConfig:
     # rest (``merge_room`` of its own area) and is this similar (well above ``min_similarity``).
     merge_room: float = 0.6
     merge_similarity: float = 0.6
+    # Once every paired object is placed, a left-over object pairs with a goal instance nothing
+    # fills at this much lower similarity: a target the first pairing missed (toppled, or merged
+    # with a neighbour then) is the likeliest thing to fill it; the bin would lose it for good.
+    leftover_similarity: float = -0.5
 
 
 class LearnedMatcher(Matcher):
@@ -115,6 +119,21 @@ class LearnedMatcher(Matcher):
             if similarity[r, k] >= c.merge_similarity:
                 out[c_ids[k]] = g_ids[r]
                 room[g_ids[r]] -= area[c_ids[k]]
+
+    def pair_leftovers(self, leftovers: list[int], goals: list[int]) -> dict[int, int]:
+        sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
+        if sim is None or not leftovers or not goals:
+            return {}
+        rows = [r for r, g in enumerate(g_ids) if g in goals]
+        cols = [k for k, i in enumerate(c_ids) if i in leftovers]
+        if not rows or not cols:
+            return {}
+        sub = sim[np.ix_(rows, cols)]
+        out = {}
+        for a, b in zip(*linear_sum_assignment(-sub)):
+            if sub[a, b] >= self.cfg.leftover_similarity:
+                out[c_ids[cols[b]]] = g_ids[rows[a]]
+        return out
 
     def rotations(self, match: dict[int, int | None]) -> dict[int, float]:
         """Planar yaw change (radians) from current to goal of every matched instance of the

@@ -37,6 +37,8 @@ GOAL_TAKEN_CELLS = 6  # network cells of the object on something standing: its g
 RELEASE_LIFTS = (0.0, 0.02, 0.04)  # m: release heights tried above the usual one
 REGION_MARGIN = 2  # network cells around the matched goal footprint the grasp point may land on
 BUFFER_MARGIN = 2  # cells kept free around a buffer placement
+AVOID_TURN = math.radians(15)  # a failed turn rules out the turns this near it
+TURN_WINDOW = math.radians(45)  # turns further than this from the matcher's estimate are ruled out
 
 
 @dataclass
@@ -53,6 +55,22 @@ class PlaceDecision:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def carry(point: np.ndarray, frm: np.ndarray, to: np.ndarray, turn: float) -> np.ndarray:
+    """Where ``point`` goes under the planar rigid motion that takes ``frm`` to ``to`` and turns
+    by ``turn`` about it."""
+    c, s = math.cos(turn), math.sin(turn)
+    d = point - frm
+    return to + np.array([c * d[0] - s * d[1], s * d[0] + c * d[1]])
+
+
+def grasp_point(mask: np.ndarray, ws: WorkspaceConfig, offset=(0.0, 0.0)) -> np.ndarray:
+    """The object's cell (world x, y) nearest to its mask centroid moved by ``offset``: grasp
+    points lie on the object."""
+    xy = np.stack(ws.to_world(*np.nonzero(mask)), axis=1)
+    aim = xy.mean(axis=0) + offset
+    return xy[int(np.argmin(np.linalg.norm(xy - aim, axis=1)))]
 
 
 def goal_input(color: np.ndarray, height: np.ndarray, cfg: PlaceConfig) -> torch.Tensor:
@@ -119,14 +137,31 @@ class PlacePolicy:
         goal_region: np.ndarray | None = None,
         allow_buffer: bool = True,
         fingertip_z: float | None = None,
+        anchor_xy: tuple[float, float] | None = None,
+        turn_prior: float | None = None,
+        avoid_turns: tuple[float, ...] | list[float] = (),
     ) -> PlaceDecision:
         """Where the object grasped at ``grasp_xy`` (seen then as ``grasp_*``) goes now;
         ``goal_region`` (heightmap-grid bool) is its matched goal object's footprint, if known.
         ``allow_buffer=False`` places at the best free pose near the goal even if it is taken;
-        ``fingertip_z`` (the fingertips' height at release) turns on the gripper clearance check."""
+        ``fingertip_z`` (the fingertips' height at release) turns on the gripper clearance check.
+
+        ``anchor_xy`` (default: the grasp point) centres the template: PlaceNet was trained on
+        templates within a centimetre or so of the object's centre (``grasp_point``), and a
+        screwdriver grasped near one end, matched from there, was put down turned end for end.
+        The match says where the anchor goes; the grasp point follows it rigidly (``carry``).
+
+        ``turn_prior`` (rad), the matcher's own estimate of the turn, keeps the turn within
+        ``TURN_WINDOW`` of it: PlaceNet's scores for a long unseen object (a screwdriver) peak
+        twice, half a turn apart, and the wrong peak sometimes wins; the matcher's template
+        check, colour and height turned onto the goal instance, tells the ends apart.
+        ``avoid_turns``: turns whose place just failed (the arm could not reach the pose) are
+        ruled out, with their neighbours, if any other turn is left."""
         cfg = self.cfg
         goal_feats, goal_occupied = self._goal(goal_color, goal_height)
-        row, col = self.cell(*grasp_xy)
+        grasp_xy = np.asarray(grasp_xy, dtype=float)
+        anchor = grasp_xy if anchor_xy is None else np.asarray(anchor_xy, dtype=float)
+        row, col = self.cell(*anchor)
         current = current_input(grasp_color, grasp_height, grasp_mask, cfg)
         template = self.net.template(current, row, col)
         angles = torch.tensor(cfg.angles(cfg.inference_rotations), dtype=torch.float32)
@@ -142,6 +177,14 @@ class PlacePolicy:
         overlap = correlate(now[None], footprint[:, None]).numpy()
         yaws = [wrist_yaw(grasp_yaw, float(a)) for a in angles]
         feasible = np.array([y is not None for y in yaws])
+        if turn_prior is not None:
+            off = np.abs((angles.numpy() - turn_prior + math.pi) % (2 * math.pi) - math.pi)
+            if (feasible & (off <= TURN_WINDOW)).any():
+                feasible &= off <= TURN_WINDOW
+        for failed in avoid_turns:
+            near = np.abs((angles.numpy() - failed + math.pi) % (2 * math.pi) - math.pi) < AVOID_TURN
+            if (feasible & ~near).any():
+                feasible &= ~near
         logits = np.where(feasible[:, None, None], logits, -np.inf)
         r, i, j = np.unravel_index(int(np.argmax(logits)), logits.shape)
         if goal_region is not None:
@@ -149,15 +192,31 @@ class PlacePolicy:
         else:
             taken = overlap[r, i, j] >= GOAL_TAKEN_CELLS
         if taken and allow_buffer:
-            return self._buffer(footprint, now, goal_occupied, grasp_xy, grasp_yaw, float(logits[r, i, j]), none)
+            return self._buffer(
+                footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, float(logits[r, i, j]), none
+            )
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
-        r, i, j, lift = self._near_best(score, r, i, j, yaws, now_height, fingertip_z)
-        x, y = cell_to_world(i, j, self.workspace, cfg.input_stride)
+
+        def hand_at(rr: int, ii: int, jj: int) -> np.ndarray:
+            """Where the grasp point goes if the anchor lands on cell (ii, jj) turned by rotation rr."""
+            landing = np.asarray(cell_to_world(ii, jj, self.workspace, cfg.input_stride))
+            return carry(grasp_xy, anchor, landing, float(angles[rr]))
+
+        r, i, j, lift = self._near_best(score, r, i, j, yaws, now_height, fingertip_z, hand_at)
+        x, y = hand_at(r, i, j)
         return PlaceDecision(
-            "goal", x, y, yaws[r], float(angles[r]), float(logits[r, i, j]), none, float(overlap[r, i, j]), lift
+            "goal",
+            float(x),
+            float(y),
+            yaws[r],
+            float(angles[r]),
+            float(logits[r, i, j]),
+            none,
+            float(overlap[r, i, j]),
+            lift,
         )
 
-    def _near_best(self, score, r, i, j, yaws, now_height, fingertip_z) -> tuple[int, int, int, float]:
+    def _near_best(self, score, r, i, j, yaws, now_height, fingertip_z, hand_at) -> tuple[int, int, int, float]:
         """(rotation, row, col, lift): the best-scoring pose within 2 cells and one rotation step
         of the match whose open gripper, lowered to ``fingertip_z``, touches nothing standing now;
         failing that, the same a little higher up (``RELEASE_LIFTS``: the object drops a few cm);
@@ -176,13 +235,10 @@ class PlacePolicy:
         best = next(o[1:] for o in options if o[1] == r) + (0.0,)  # the match's own rotation
         if fingertip_z is None:
             return best
-        points = standing_points(
-            now_height, self.workspace, *cell_to_world(i, j, self.workspace, self.cfg.input_stride)
-        )
+        points = standing_points(now_height, self.workspace, *hand_at(r, i, j))
         for lift in RELEASE_LIFTS:
             for _, rr, ii, jj in options:
-                xy = cell_to_world(ii, jj, self.workspace, self.cfg.input_stride)
-                if not gripper_hits(points, xy, yaws[rr], 0.0, 0.0, fingertip_z + lift):
+                if not gripper_hits(points, hand_at(rr, ii, jj), yaws[rr], 0.0, 0.0, fingertip_z + lift):
                     return rr, ii, jj, lift
         return best
 
@@ -209,18 +265,23 @@ class PlacePolicy:
         return torch.from_numpy(pooled(height > OCCUPIED_HEIGHT, self.cfg.input_stride).astype(np.float32))
 
     @torch.no_grad()
-    def decide_buffer(self, view, grasp_xy, grasp_yaw: float, now_height: np.ndarray, goal_height: np.ndarray):
+    def decide_buffer(
+        self, view, grasp_xy, grasp_yaw: float, now_height: np.ndarray, goal_height: np.ndarray, anchor_xy=None
+    ):
         """A buffer place for the object seen in ``view`` (colour, height, mask at grasp time)."""
-        row, col = self.cell(*grasp_xy)
+        grasp_xy = np.asarray(grasp_xy, dtype=float)
+        anchor = grasp_xy if anchor_xy is None else np.asarray(anchor_xy, dtype=float)
+        row, col = self.cell(*anchor)
         current = current_input(view.color, view.height, view.mask, self.cfg)
         footprint = self._footprints(current, row, col, torch.zeros(1))
         goal_occupied = pooled(goal_height > OCCUPIED_HEIGHT, self.cfg.input_stride)
         return self._buffer(
-            footprint, self._occupied(now_height), goal_occupied, grasp_xy, grasp_yaw, math.nan, math.nan
+            footprint, self._occupied(now_height), goal_occupied, grasp_xy, anchor, grasp_yaw, math.nan, math.nan
         )
 
-    def _buffer(self, footprint, now, goal_occupied, grasp_xy, grasp_yaw, score, none) -> PlaceDecision:
-        """Unturned, on free table that is no object's goal, nearest to the grasp."""
+    def _buffer(self, footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, score, none) -> PlaceDecision:
+        """Unturned, on free table that is no object's goal, nearest to where it lies (the
+        footprint is centred on ``anchor``; the grasp point keeps its offset from it)."""
         cfg = self.cfg
         blocked = np.maximum(now.numpy(), goal_occupied.astype(np.float32))
         blocked = torch.from_numpy(blocked)
@@ -235,7 +296,7 @@ class PlacePolicy:
         if not free.any():
             return PlaceDecision("bin", score=score, none_logit=none)
         cells = np.argwhere(free)
-        r0, c0 = self.cell(*grasp_xy)
+        r0, c0 = self.cell(*anchor)
         i, j = cells[int(np.argmin((cells[:, 0] - r0) ** 2 + (cells[:, 1] - c0) ** 2))]
-        x, y = cell_to_world(int(i), int(j), self.workspace, cfg.input_stride)
-        return PlaceDecision("buffer", x, y, grasp_yaw, 0.0, score, none)
+        x, y = np.asarray(cell_to_world(int(i), int(j), self.workspace, cfg.input_stride)) + grasp_xy - anchor
+        return PlaceDecision("buffer", float(x), float(y), grasp_yaw, 0.0, score, none)

@@ -28,7 +28,45 @@ PUSH_REACH = 0.10  # m: pushes start within this distance of the target
 FINGER_FOOTPRINT = 0.012  # m: half-size of the closed fingers' footprint at the push start
 CLEAR_CANDIDATES = 200  # best actions checked for a gripper clear of neighbours (keep_clear)
 GRASP_TOP_RADIUS = 0.012  # m: the target's top near the grasp point sets the grasp height
+CENTRE_SLAB = 0.01  # m: half-width across the closing axis of the target strip a grasp is centred on
+CENTRE_SHIFT_MAX = 0.03  # m: a grasp is moved at most this far along its closing axis
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
+
+
+def mask_points(mask: np.ndarray, workspace: WorkspaceConfig) -> np.ndarray:
+    """(N, 2) world xy of a heightmap mask's cells."""
+    cells = np.argwhere(mask)
+    b = workspace.bounds
+    return np.stack(
+        [b[0, 0] + (cells[:, 0] + 0.5) * workspace.pixel_size, b[1, 0] + (cells[:, 1] + 0.5) * workspace.pixel_size], 1
+    )
+
+
+def centred_grasp(points: np.ndarray, x: float, y: float, yaw: float) -> tuple[float, float]:
+    """(x, y) slid along the closing axis to the middle of the target strip between the open
+    fingers, if the strip fits between them (at most ``CENTRE_SHIFT_MAX``; twice, so a grasp far
+    off centre, whose strip the open fingers cut, settles).
+
+    The Q-network grasped cans 2 cm off their axis along the closing direction (test objects,
+    eval-grasp sparse): one finger met the can first, pushed it, and the chord slipped out.
+    Both fingers reaching the target together is what the coupled Panda fingers need.
+    """
+    if len(points) == 0:
+        return x, y
+    c, s = math.cos(yaw), math.sin(yaw)
+    cx, cy = x, y
+    for _ in range(2):
+        d = points - (cx, cy)
+        u, v = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
+        strip = u[(np.abs(v) < CENTRE_SLAB) & (np.abs(u) < FINGER_INNER + 0.01)]
+        if strip.size == 0 or strip.max() - strip.min() > 2 * FINGER_INNER - 0.005:
+            break
+        shift = (strip.max() + strip.min()) / 2
+        cx, cy = cx + shift * c, cy + shift * s
+    total = math.hypot(cx - x, cy - y)
+    if total > CENTRE_SHIFT_MAX:
+        cx, cy = x + (cx - x) * CENTRE_SHIFT_MAX / total, y + (cy - y) * CENTRE_SHIFT_MAX / total
+    return cx, cy
 
 
 @dataclass
@@ -117,6 +155,7 @@ class PushGraspPolicy:
         exclude: np.ndarray | None = None,
         q: torch.Tensor | None = None,
         keep_clear: bool = False,
+        centre: bool = False,
     ) -> Decision:
         """Best masked action; with probability ``epsilon`` (drawn from ``rng``) a random valid one.
 
@@ -125,8 +164,10 @@ class PushGraspPolicy:
         ``keep_clear``: of the ``CLEAR_CANDIDATES`` best actions, the first whose gripper meets
         no other standing object is taken (see ``_hits``): training rewards a held target and
         a changed scene, nothing else, so the network does not mind a hand that topples a
-        neighbour.
+        neighbour. ``centre``: a grasp is slid along its closing axis to the middle of the
+        target between the open fingers (``centred_grasp``).
         """
+        self._centre = mask_points(mask, self.workspace) if centre else None
         q = self.q_maps(color, height, mask) if q is None else q
         push_ok, grasp_ok = action_masks(height, mask, self.cfg, self.workspace)
         valid = np.stack([np.broadcast_to(m, q.shape[1:]) for m in (push_ok, grasp_ok)]).copy()
@@ -191,6 +232,8 @@ class PushGraspPolicy:
         yaw = self.cfg.angle(rot)
         z = None
         if head == 1:
+            if getattr(self, "_centre", None) is not None:
+                x, y = centred_grasp(self._centre, x, y, yaw)
             z = grasp_height_for_top(self._target_top(height, mask, x, y))
         return Decision("grasp" if head == 1 else "push", rot, row, col, q, x, y, yaw, z, explored)
 
