@@ -139,3 +139,57 @@ def test_place_checkpoint_of_another_architecture_is_refused(tmp_path):
         PlaceNet.from_pretrained(tmp_path / "m")
     with pytest.raises(ValueError, match="crop must be odd"):
         PlaceConfig(crop=20)
+
+
+def test_an_anchored_template_moves_the_grasp_point_rigidly_with_the_object():
+    # Grasped 3 cm from its centre, matched from its centre: wherever the untrained network
+    # puts the centre, the grasp point lands at the same offset turned by the chosen turn.
+    from declutter.policies.place.policy import carry, grasp_point
+
+    color, height, mask, goal_h = _block_scene()
+    policy = PlacePolicy(PlaceNet(TINY))
+    ws = policy.workspace
+    anchor = grasp_point(mask, ws)
+    grasp = anchor + np.array([0.0, 0.03])
+    now = np.where(mask, 0.0, height)
+    d = policy.decide(color, goal_h, color, height, mask, tuple(grasp), 0.0, now, anchor_xy=tuple(anchor))
+    assert d.to == "goal"
+    offset = np.array([-math.sin(d.turn), math.cos(d.turn)]) * 0.03  # (0, 3 cm) turned with the object
+    centre = np.array([d.x, d.y]) - offset
+    assert np.allclose(carry(grasp, anchor, centre, d.turn), [d.x, d.y])
+    c = (centre - ws.bounds[:, 0]) / (ws.pixel_size * TINY.input_stride)
+    assert np.allclose(c - np.floor(c), 0.5, atol=1e-6)  # the centre, not the grasp, is on a cell's middle
+    b = policy.decide_buffer(TargetView(color, height, mask), tuple(grasp), 0.0, now, goal_h, tuple(anchor))
+    c = (np.array([b.x, b.y]) - (grasp - anchor) - ws.bounds[:, 0]) / (ws.pixel_size * TINY.input_stride)
+    assert b.to == "buffer" and np.allclose(c - np.floor(c), 0.5, atol=1e-6)
+
+
+def test_the_turn_stays_near_the_matchers_estimate_and_avoids_a_failed_one():
+    color, height, mask, goal_h = _block_scene()
+    policy = PlacePolicy(PlaceNet(TINY))  # 8 rotations: 45 degree steps
+    grasp = (0.5 - 0.256 + 0.14, -0.256 + 0.16)
+    now = np.where(mask, 0.0, height)
+    for prior in (math.pi / 2, math.pi, -math.pi / 2):
+        d = policy.decide(color, goal_h, color, height, mask, grasp, 1.0, now, turn_prior=prior)
+        assert abs(math.remainder(d.turn - prior, 2 * math.pi)) <= math.radians(45) + 1e-6
+    d = policy.decide(color, goal_h, color, height, mask, grasp, 1.0, now, turn_prior=math.pi, avoid_turns=[math.pi])
+    assert abs(math.remainder(d.turn - math.pi, 2 * math.pi)) == pytest.approx(math.radians(45))
+
+
+def test_the_grasp_yaw_is_chosen_so_the_expected_turn_is_reachable():
+    from declutter.agents.placers.learned import grasp_yaw_for_turn
+    from declutter.simulation.robot import WRIST_YAW_WINDOW
+
+    for yaw in np.linspace(0.0, math.pi, 7):
+        for turn_by in np.linspace(-math.pi, math.pi, 13):
+            y = grasp_yaw_for_turn(float(yaw), float(turn_by))
+            assert Panda.wrist_can_turn_to(y)
+            assert math.isclose(math.remainder(y - yaw, math.pi), 0.0, abs_tol=1e-9)  # the same grasp
+            reachable = [
+                wrist_yaw(r, float(turn_by)) is not None
+                for r in (yaw, yaw + math.pi, yaw - math.pi)
+                if Panda.wrist_can_turn_to(r)
+            ]
+            assert (wrist_yaw(y, float(turn_by)) is not None) == any(reachable)
+    # 4.0 rad leaves a turn of +1.5 rad outside the window; half a turn round does not.
+    assert wrist_yaw(4.0, 1.5) is None and WRIST_YAW_WINDOW[0] <= grasp_yaw_for_turn(4.0, 1.5) < 4.0

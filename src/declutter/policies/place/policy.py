@@ -178,9 +178,9 @@ class PlacePolicy:
         yaws = [wrist_yaw(grasp_yaw, float(a)) for a in angles]
         feasible = np.array([y is not None for y in yaws])
         if turn_prior is not None:
-            off = np.abs((angles.numpy() - turn_prior + math.pi) % (2 * math.pi) - math.pi)
-            if (feasible & (off <= TURN_WINDOW)).any():
-                feasible &= off <= TURN_WINDOW
+            near = np.abs((angles.numpy() - turn_prior + math.pi) % (2 * math.pi) - math.pi) <= TURN_WINDOW + 1e-4
+            if (feasible & near).any():
+                feasible &= near
         for failed in avoid_turns:
             near = np.abs((angles.numpy() - failed + math.pi) % (2 * math.pi) - math.pi) < AVOID_TURN
             if (feasible & ~near).any():

@@ -30,6 +30,10 @@ CLEAR_CANDIDATES = 200  # best actions checked for a gripper clear of neighbours
 GRASP_TOP_RADIUS = 0.012  # m: the target's top near the grasp point sets the grasp height
 CENTRE_SLAB = 0.01  # m: half-width across the closing axis of the target strip a grasp is centred on
 CENTRE_SHIFT_MAX = 0.03  # m: a grasp is moved at most this far along its closing axis
+# m: a centred grasp across more of the target than this is skipped. Franka's fingers open to
+# 8 cm: a foam brick grasped across its 7.5 cm side wedged between the open fingers on release
+# in 8 of 16 tries (it came up with the hand and was carried off the table).
+MAX_GRASP_WIDTH = 0.07
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 
 
@@ -40,6 +44,20 @@ def mask_points(mask: np.ndarray, workspace: WorkspaceConfig) -> np.ndarray:
     return np.stack(
         [b[0, 0] + (cells[:, 0] + 0.5) * workspace.pixel_size, b[1, 0] + (cells[:, 1] + 0.5) * workspace.pixel_size], 1
     )
+
+
+def _strip(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
+    """Closing-axis coordinates of the target cells between the open fingers of a grasp."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = points - (x, y)
+    u, v = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
+    return u[(np.abs(v) < CENTRE_SLAB) & (np.abs(u) < FINGER_INNER + 0.01)]
+
+
+def grasp_width(points: np.ndarray, x: float, y: float, yaw: float) -> float:
+    """How much of the target (along the closing axis) a grasp closes on; 0 if none."""
+    strip = _strip(points, x, y, yaw) if len(points) else np.zeros(0)
+    return float(strip.max() - strip.min()) if strip.size else 0.0
 
 
 def centred_grasp(points: np.ndarray, x: float, y: float, yaw: float) -> tuple[float, float]:
@@ -56,9 +74,7 @@ def centred_grasp(points: np.ndarray, x: float, y: float, yaw: float) -> tuple[f
     c, s = math.cos(yaw), math.sin(yaw)
     cx, cy = x, y
     for _ in range(2):
-        d = points - (cx, cy)
-        u, v = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
-        strip = u[(np.abs(v) < CENTRE_SLAB) & (np.abs(u) < FINGER_INNER + 0.01)]
+        strip = _strip(points, cx, cy, yaw)
         if strip.size == 0 or strip.max() - strip.min() > 2 * FINGER_INNER - 0.005:
             break
         shift = (strip.max() + strip.min()) / 2
@@ -165,7 +181,8 @@ class PushGraspPolicy:
         no other standing object is taken (see ``_hits``): training rewards a held target and
         a changed scene, nothing else, so the network does not mind a hand that topples a
         neighbour. ``centre``: a grasp is slid along its closing axis to the middle of the
-        target between the open fingers (``centred_grasp``).
+        target between the open fingers (``centred_grasp``), and
+        grasps across more than ``MAX_GRASP_WIDTH`` of it are skipped (with ``keep_clear``).
         """
         self._centre = mask_points(mask, self.workspace) if centre else None
         q = self.q_maps(color, height, mask) if q is None else q
@@ -200,7 +217,12 @@ class PushGraspPolicy:
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
             if points is None:
                 points = standing_points(height, self.workspace, d.x, d.y, radius=0.35, exclude=mask)
-            if not self._hits(points, d):
+            too_wide = (
+                d.primitive == "grasp"
+                and getattr(self, "_centre", None) is not None
+                and grasp_width(self._centre, d.x, d.y, d.yaw) > MAX_GRASP_WIDTH
+            )
+            if not too_wide and not self._hits(points, d):
                 return d
         head, rot, row, col = (int(v) for v in best)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
