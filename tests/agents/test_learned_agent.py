@@ -107,3 +107,45 @@ def test_learned_agent_copes_with_a_goal_it_cannot_reach(world, tiny_weights, go
     world.settle()
     actions = _act_for_a_while(world, make_agent("learned"), goal, actions=4)
     assert actions and set(actions) <= {"grasp", "push", "place", "place_in_bin", "done"}
+
+
+def test_an_object_dropped_in_transport_is_grasped_again(world):
+    # The shipped networks grasp the can; it slips out on the way (moved back to the table,
+    # the fingers close on nothing): the next observation says nothing is held, so the agent
+    # re-plans from the picture instead of placing thin air.
+    from declutter.agents.base import Observation
+    from declutter.evaluation.episode import execute
+    from declutter.simulation.primitives import Primitives
+
+    (can,) = _models("005_tomato_soup_can")
+    other = World()
+    try:
+        other.add_object(can, 0.6, 0.12, 0.0)
+        other.settle()
+        goal = other.render()
+    finally:
+        other.close()
+    body = world.add_object(can, 0.45, -0.1, 0.0)
+    world.settle()
+    agent, prim = make_agent("learned"), Primitives(world)
+    agent.reset(None)
+    actions, dropped = [], False
+    for step in range(6):
+        image = world.render()
+        obs = Observation(
+            image.rgb, image.depth, goal.rgb, goal.depth, image.intrinsics, image.extrinsics, prim.holding(), step
+        )
+        action = agent.act(obs)
+        actions.append((action.primitive, obs.holding))
+        if action.primitive == "done":
+            break
+        execute(prim, action)
+        if prim.holding() and not dropped:
+            dropped = True
+            world.p.resetBasePositionAndOrientation(body, (0.5, 0.0, 0.06), (0, 0, 0, 1))
+            prim.robot.close_gripper()
+            world.settle()
+            assert not prim.holding()
+    assert dropped, f"the can was never grasped: {actions}"
+    after = actions[[i for i, (p, _) in enumerate(actions) if p == "grasp"][0] + 1 :]
+    assert after and after[0][0] in ("grasp", "push") and not after[0][1]  # no place from an empty hand

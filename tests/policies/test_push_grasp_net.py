@@ -145,3 +145,16 @@ def test_a_grasp_is_slid_along_its_closing_axis_to_the_middle_of_the_target():
     assert centred_grasp(mask_points(bar, ws), x + 0.02, y, 0.0) == pytest.approx((x + 0.02, y))
     assert centred_grasp(np.zeros((0, 2)), x, y, 0.0) == (x, y)
     assert CENTRE_SHIFT_MAX <= 0.03
+
+
+def test_grasp_width_measures_the_target_between_the_open_fingers():
+    from declutter.policies.push_grasp.policy import MAX_GRASP_WIDTH, grasp_width, mask_points
+    from declutter.simulation.heightmap import WorkspaceConfig
+
+    ws = WorkspaceConfig()
+    rr, cc = np.mgrid[0:256, 0:256]
+    brick = mask_points((abs(rr - 128) < 19) & (abs(cc - 128) < 12), ws)  # 7.5 cm along x, 5 cm along y
+    x, y = ws.to_world(128, 128)
+    assert grasp_width(brick, x, y, 0.0) > MAX_GRASP_WIDTH  # across the long side: it would wedge
+    assert grasp_width(brick, x, y, math.pi / 2) == pytest.approx(0.044, abs=0.003)  # 23 cells: 4.4 cm between centres
+    assert grasp_width(np.zeros((0, 2)), x, y, 0.0) == 0.0
