@@ -147,14 +147,29 @@ def test_a_grasp_is_slid_along_its_closing_axis_to_the_middle_of_the_target():
     assert CENTRE_SHIFT_MAX <= 0.03
 
 
-def test_grasp_width_measures_the_target_between_the_open_fingers():
-    from declutter.policies.push_grasp.policy import MAX_GRASP_WIDTH, grasp_width, mask_points
-    from declutter.simulation.heightmap import WorkspaceConfig
+def test_the_agents_failed_grasp_memory_is_by_place_until_a_grasp_holds_or_a_push():
+    from declutter.policies.push_grasp.policy import Decision, FailedGraspMemory
 
-    ws = WorkspaceConfig()
-    rr, cc = np.mgrid[0:256, 0:256]
-    brick = mask_points((abs(rr - 128) < 19) & (abs(cc - 128) < 12), ws)  # 7.5 cm along x, 5 cm along y
-    x, y = ws.to_world(128, 128)
-    assert grasp_width(brick, x, y, 0.0) > MAX_GRASP_WIDTH  # across the long side: it would wedge
-    assert grasp_width(brick, x, y, math.pi / 2) == pytest.approx(0.044, abs=0.003)  # 23 cells: 4.4 cm between centres
-    assert grasp_width(np.zeros((0, 2)), x, y, 0.0) == 0.0
+    cfg = PushGraspConfig(trunk="tiny")
+    memory = FailedGraspMemory(cfg, by_place=True)
+    height = np.zeros((256, 256), np.float32)
+    height[80:100, 80:100] = 0.05  # the object, still there after the grasp
+    grasp = Decision("grasp", 3, 45, 45, 1.0, 0.0, 0.0, 0.0, 0.05)
+    memory.grasped(7, grasp, height)
+    nudged = np.roll(height, 3, axis=0)  # the failed grasp moved it a little: still remembered
+    memory.update(nudged, holding=False)
+    ex = memory.excluded(12)  # a new segmentation, a new id: the place is what counts
+    assert ex is not None and ex[1, 3, 45, 45] and ex[1, 4, 45, 45] and ex[1, 3 + cfg.rotations // 2, 45, 45]
+    assert not ex[0].any() and not ex[1, 3, 60, 60]
+    memory.grasped(12, grasp, nudged)
+    memory.update(np.zeros_like(height), holding=False)  # the object left with the hand
+    assert memory.excluded(12) is None
+    memory.grasped(7, grasp, height)
+    memory.update(height, holding=False)
+    memory.grasped(7, Decision("push", 0, 10, 10, 1.0, 0.0, 0.0, 0.0, None), height)
+    assert memory.excluded(7) is None
+    # Training's memory forgets a failure once the scene changes.
+    per_object = FailedGraspMemory(cfg)
+    per_object.grasped(7, grasp, height)
+    per_object.update(np.roll(height, 10, axis=0), holding=False)
+    assert per_object.excluded(7) is None

@@ -28,7 +28,7 @@ PLACE_ABOVE_GRASP = 0.008  # an object is set down this much higher than it was 
 class PrimitiveResult:
     primitive: str
     success: bool
-    reason: str = "ok"  # ok | ik_failed | nothing_grasped | dropped | collision | not_holding
+    reason: str = "ok"  # ok | ik_failed | nothing_grasped | dropped | stuck | collision | not_holding
     params: dict = field(default_factory=dict)
     finger_gap: float = 0.0
     sim_steps: int = 0

@@ -1,8 +1,8 @@
 """The learned grasper part: the push/grasp Q-network acting on the chosen object's mask.
 
 It decides PUSH or GRASP itself (the best pixel over both heads), so the agent takes its
-first candidate's action as it comes. A grasp that failed on a scene that then barely
-changed is not repeated at the same cells and rotation (a real robot sees the same failure).
+first candidate's action as it comes. A grasp that failed is not repeated at the same cells
+and rotation until a grasp holds or a push is made (``FailedGraspMemory(by_place=True)``).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ class LearnedGrasper(Grasper):
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)
-        self.memory = FailedGraspMemory(self.policy.cfg)
+        self.memory = FailedGraspMemory(self.policy.cfg, by_place=True)
 
     def plan(self, obs: Observation, obj, allow_push: bool = True) -> Action | None:
         view = self.masks.view(obs, obj, self.policy.workspace)

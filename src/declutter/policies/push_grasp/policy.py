@@ -30,10 +30,6 @@ CLEAR_CANDIDATES = 200  # best actions checked for a gripper clear of neighbours
 GRASP_TOP_RADIUS = 0.012  # m: the target's top near the grasp point sets the grasp height
 CENTRE_SLAB = 0.01  # m: half-width across the closing axis of the target strip a grasp is centred on
 CENTRE_SHIFT_MAX = 0.03  # m: a grasp is moved at most this far along its closing axis
-# m: a centred grasp across more of the target than this is skipped. Franka's fingers open to
-# 8 cm: a foam brick grasped across its 7.5 cm side wedged between the open fingers on release
-# in 8 of 16 tries (it came up with the hand and was carried off the table).
-MAX_GRASP_WIDTH = 0.07
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 
 
@@ -52,12 +48,6 @@ def _strip(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
     d = points - (x, y)
     u, v = d[:, 0] * c + d[:, 1] * s, -d[:, 0] * s + d[:, 1] * c
     return u[(np.abs(v) < CENTRE_SLAB) & (np.abs(u) < FINGER_INNER + 0.01)]
-
-
-def grasp_width(points: np.ndarray, x: float, y: float, yaw: float) -> float:
-    """How much of the target (along the closing axis) a grasp closes on; 0 if none."""
-    strip = _strip(points, x, y, yaw) if len(points) else np.zeros(0)
-    return float(strip.max() - strip.min()) if strip.size else 0.0
 
 
 def centred_grasp(points: np.ndarray, x: float, y: float, yaw: float) -> tuple[float, float]:
@@ -181,8 +171,7 @@ class PushGraspPolicy:
         no other standing object is taken (see ``_hits``): training rewards a held target and
         a changed scene, nothing else, so the network does not mind a hand that topples a
         neighbour. ``centre``: a grasp is slid along its closing axis to the middle of the
-        target between the open fingers (``centred_grasp``), and
-        grasps across more than ``MAX_GRASP_WIDTH`` of it are skipped (with ``keep_clear``).
+        target between the open fingers (``centred_grasp``).
         """
         self._centre = mask_points(mask, self.workspace) if centre else None
         q = self.q_maps(color, height, mask) if q is None else q
@@ -217,12 +206,7 @@ class PushGraspPolicy:
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
             if points is None:
                 points = standing_points(height, self.workspace, d.x, d.y, radius=0.35, exclude=mask)
-            too_wide = (
-                d.primitive == "grasp"
-                and getattr(self, "_centre", None) is not None
-                and grasp_width(self._centre, d.x, d.y, d.yaw) > MAX_GRASP_WIDTH
-            )
-            if not too_wide and not self._hits(points, d):
+            if not self._hits(points, d):
                 return d
         head, rot, row, col = (int(v) for v in best)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
@@ -273,33 +257,54 @@ EXCLUDE_RADIUS = 3  # network cells around a failed grasp not to try again
 
 
 class FailedGraspMemory:
-    """Grasps that failed on a scene that has not changed since, per object, so the greedy
-    policy does not repeat them (what a robot that watches its own failures would do)."""
+    """Grasps that failed, so the greedy policy does not repeat them (what a robot that
+    watches its own failures would do).
 
-    def __init__(self, cfg: PushGraspConfig):
-        self.cfg = cfg
+    Training's memory (``by_place=False``) is per object and forgets when the scene changes.
+    The agent's (``by_place=True``) is by place, since instance ids are new with every
+    segmentation: a grasp whose cell still has something standing on it next time failed (a
+    held object has left), and its cells, its rotation and the neighbouring ones (either way
+    round) are not tried again until a grasp leaves or a push is made. A failed grasp nudges
+    its object, which cleared the per-object memory, and a brick wedged across its long side
+    was tried again and again.
+    """
+
+    def __init__(self, cfg: PushGraspConfig, by_place: bool = False):
+        self.cfg, self.by_place = cfg, by_place
         self.exclude: dict = {}
         self.pending: tuple | None = None  # (object, decision, heightmap) of the last grasp
 
     def grasped(self, obj, d: Decision, height: np.ndarray) -> None:
         self.pending = (obj, d, height) if d.primitive == "grasp" else None
+        if self.by_place and d.primitive == "push":
+            self.exclude.clear()
 
     def update(self, height: np.ndarray, holding: bool) -> None:
-        """Called with the next heightmap: was the last grasp a failure on an unchanged scene?"""
+        """Called with the next heightmap: did the last grasp fail (and what to remember)?"""
         if self.pending is None:
             return
         obj, d, before = self.pending
         self.pending = None
         if holding:
             return
-        if int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS:
+        cfg, r = self.cfg, EXCLUDE_RADIUS
+        if self.by_place:
+            s = cfg.input_stride
+            standing = pooled(height > CHANGED_HEIGHT, s)[max(d.row - 1, 0) : d.row + 2, max(d.col - 1, 0) : d.col + 2]
+            if not standing.any():
+                self.exclude.clear()  # the object left with the hand: the grasp held
+                return
+            obj, turns = None, (-1, 0, 1)
+        elif int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS:
             self.exclude.pop(obj, None)  # the scene moved: every grasp is worth a new look
             return
-        cfg, r = self.cfg, EXCLUDE_RADIUS
+        else:
+            turns = (0,)
         ex = self.exclude.setdefault(obj, np.zeros((2, cfg.rotations, cfg.grid, cfg.grid), dtype=bool))
         rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
-        for rot in (d.rotation, (d.rotation + cfg.rotations // 2) % cfg.rotations):
-            ex[1, rot, rows, cols] = True
+        for k in turns:
+            for rot in (d.rotation + k, d.rotation + k + cfg.rotations // 2):
+                ex[1, rot % cfg.rotations, rows, cols] = True
 
     def excluded(self, obj) -> np.ndarray | None:
-        return self.exclude.get(obj)
+        return self.exclude.get(None if self.by_place else obj)
