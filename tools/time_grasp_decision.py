@@ -32,6 +32,9 @@ for _ in range(5):
     t2 = time.time()
     pol.decide(v.color, v.height, v.mask, q=q)
     t3 = time.time()
+    pol.decide(v.color, v.height, v.mask, q=q, keep_clear=True, centre=True)  # as LearnedGrasper does
+    t4 = time.time()
     print(
-        f"heightmap {1000 * (t1 - t0):.0f} ms, Q-maps {1000 * (t2 - t1):.0f} ms, masks {1000 * (t3 - t2):.0f} ms, total {1000 * (t3 - t0):.0f} ms"
+        f"heightmap {1000 * (t1 - t0):.0f} ms, Q-maps {1000 * (t2 - t1):.0f} ms, masks {1000 * (t3 - t2):.0f} ms, "
+        f"clearance + centring {1000 * (t4 - t3):.0f} ms; agent's decision {1000 * (t2 - t0 + t4 - t3):.0f} ms"
     )

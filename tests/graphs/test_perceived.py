@@ -44,3 +44,13 @@ def test_a_goal_is_unfilled_when_nothing_is_paired_with_it_or_covers_it():
     current[200:220, 200:220] = 7  # a left-over object elsewhere
     assert unfilled_goals(current, goal, {5: 0, 6: None, 7: None}) == [1]
     assert unfilled_goals(current, goal, {5: 0, 6: 2, 7: 1}) == []
+
+
+def test_an_unpaired_object_may_be_a_target_while_a_goal_is_unfilled_and_it_is_not_the_end():
+    from declutter.graphs.perceived import PerceivedScene
+
+    lm = np.full((256, 256), -1, np.int32)
+    scene = PerceivedScene(lm, lm, {1: None, 2: 5}, done=set(), unfilled=[6])
+    assert scene.may_be_target(1) and not scene.may_be_target(2)  # 2 is paired: a target anyway
+    assert not PerceivedScene(lm, lm, {1: None}, set(), unfilled=[]).may_be_target(1)  # nothing left to fill
+    assert not PerceivedScene(lm, lm, {1: None}, set(), unfilled=[6], endgame=True).may_be_target(1)

@@ -147,7 +147,7 @@ def test_a_grasp_is_slid_along_its_closing_axis_to_the_middle_of_the_target():
     assert CENTRE_SHIFT_MAX <= 0.03
 
 
-def test_the_agents_failed_grasp_memory_is_by_place_until_a_grasp_holds_or_a_push():
+def test_the_agents_failed_grasp_memory_is_by_place_until_a_grasp_holds_or_a_push_moves_things():
     from declutter.policies.push_grasp.policy import Decision, FailedGraspMemory
 
     cfg = PushGraspConfig(trunk="tiny")
@@ -166,7 +166,13 @@ def test_the_agents_failed_grasp_memory_is_by_place_until_a_grasp_holds_or_a_pus
     assert memory.excluded(12) is None
     memory.grasped(7, grasp, height)
     memory.update(height, holding=False)
-    memory.grasped(7, Decision("push", 0, 10, 10, 1.0, 0.0, 0.0, 0.0, None), height)
+    push = Decision("push", 0, 10, 10, 1.0, 0.0, 0.0, 0.0, None)
+    memory.grasped(7, push, height)
+    memory.update(height, holding=False)  # the push changed nothing (out of reach): not again
+    ex = memory.excluded(7)
+    assert ex[0, 0, 10, 10] and ex[1, 3, 45, 45] and not ex[0, 1, 10, 10]
+    memory.grasped(7, push, height)
+    memory.update(np.roll(height, 10, axis=1), holding=False)  # this one moved things
     assert memory.excluded(7) is None
     # Training's memory forgets a failure once the scene changes.
     per_object = FailedGraspMemory(cfg)

@@ -42,6 +42,13 @@ class PerceivedScene:
     color: np.ndarray | None = None  # the current image on the heightmap grid (one projection for
     height: np.ndarray | None = None  # every part that decides from this frame)
     fragments: set[int] = field(default_factory=set)  # unpaired pieces of a paired object: not moved
+    unfilled: list[int] = field(default_factory=list)  # goal instances nothing pairs with or covers
+    endgame: bool = False  # every paired object is placed (left-overs were offered the unfilled goals)
+
+    def may_be_target(self, i: int) -> bool:
+        """Whether unpaired instance ``i`` may still be the object of a goal nothing fills: moved
+        before the end (it is in the way), it goes to a buffer, not the bin."""
+        return self.match.get(i) is None and bool(self.unfilled) and not self.endgame
 
     def partners(self, i: int) -> list[int]:
         """The other current objects paired with the goal instance ``i`` is paired with (two
@@ -108,7 +115,8 @@ def perceive(
             cache.update(key=key, goal=goal)
     done = placed(current, goal, match, ws)
     pieces = fragments(current, match)
-    if all(i in done for i, g in match.items() if g is not None):
+    endgame = all(i in done for i, g in match.items() if g is not None)
+    if endgame:
         extra = matcher.pair_leftovers(
             [i for i, g in match.items() if g is None and i not in pieces], unfilled_goals(current, goal, match)
         )
@@ -116,7 +124,9 @@ def perceive(
             match = {**match, **extra}
             done = placed(current, goal, match, ws)
             pieces = fragments(current, match)
-    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces)
+    return PerceivedScene(
+        current, goal, match, done, seg, view.colour, view.height, pieces, unfilled_goals(current, goal, match), endgame
+    )
 
 
 def placed(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], ws: WorkspaceConfig) -> set[int]:

@@ -47,6 +47,7 @@ class LearnedGrasper(Grasper):
             exclude=self.memory.excluded(obj),
             keep_clear=self.keep_clear,
             centre=self.centre,
+            failed=self.memory.failed,
         )
         if d.primitive == "push" and not allow_push:
             return None

@@ -50,6 +50,11 @@ class MaskSource(ABC):
         it; None where it has no estimate."""
         return None
 
+    def may_be_target(self, obs: Observation, obj) -> bool:
+        """Whether ``obj``, paired with no goal object, may yet be one (see
+        ``PerceivedScene.may_be_target``); False where pairing is certain."""
+        return False
+
 
 class OracleBodyMasks(MaskSource):
     """The simulator's mask of a body (privileged: an oracle part)."""
@@ -110,6 +115,10 @@ class SequencerInstanceMasks(MaskSource):
         if scene is None or rotations is None or scene.match.get(obj) is None:
             return None
         return rotations({obj: scene.match[obj]}).get(obj)
+
+    def may_be_target(self, obs: Observation, obj) -> bool:
+        scene = self.sequencer.last_scene
+        return scene is not None and scene.may_be_target(obj)
 
 
 def target_view(obs: Observation, image_mask: np.ndarray, workspace: WorkspaceConfig) -> TargetView:

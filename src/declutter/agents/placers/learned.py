@@ -60,7 +60,7 @@ class LearnedPlacer(Placer):
         self.masks.reset(ground_truth)
         self._grasp: tuple[TargetView, Action] | None = None
         self._goal: tuple | None = None
-        self._region, self._matched, self._turn_prior = None, True, None
+        self._region, self._matched, self._turn_prior, self._maybe = None, True, None, False
         self._tries = 0
         self._failed_turns: list[float] = []
         self._last_buffer: tuple[float, float] | None = None
@@ -76,6 +76,8 @@ class LearnedPlacer(Placer):
         self._region = self.masks.goal_region(obs, obj, ws) if self.use_matching else None
         self._matched = self._region is not None or not self.use_matching
         self._turn_prior = self.masks.goal_turn(obs, obj) if self.use_matching and self._matched else None
+        # Unpaired, but some goal is unfilled: perhaps its object, moved now because it is in the way.
+        self._maybe = not self._matched and self.masks.may_be_target(obs, obj)
         if self._turn_prior is not None:
             action = replace(action, yaw=grasp_yaw_for_turn(normalize_grasp_yaw(action.yaw), self._turn_prior))
         self._grasp = (self.masks.view(obs, obj, ws), action)
@@ -101,7 +103,7 @@ class LearnedPlacer(Placer):
         if self._grasp is None or obs.rgb is None:
             return Action("place_in_bin", info={"why": "no grasp view"})
         view, grasp = self._grasp
-        if not self._matched:
+        if not self._matched and not (self._maybe and not self._from_last_buffer(grasp)):
             return Action("place_in_bin", info={"why": "matched to no goal object"})
         # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
         grasp_yaw = normalize_grasp_yaw(grasp.yaw)
@@ -114,6 +116,13 @@ class LearnedPlacer(Placer):
         now_height = np.where(view.mask, 0.0, view.height)
         # The template is centred on the object, as in training, wherever it was grasped.
         anchor = grasp_point(view.mask, self.policy.workspace) if view.mask.any() else None
+        if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
+            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor)
+            self.last = d.to_dict()
+            if d.to == "buffer":
+                self._last_buffer = (d.x, d.y)
+                return Action("place", d.x, d.y, d.yaw, info={"to": "buffer", "why": "unpaired; a goal is unfilled"})
+            return Action("place_in_bin", info={"why": "matched to no goal object; no buffer free"})
         d = self.policy.decide(
             goal_color,
             goal_height,

@@ -162,6 +162,7 @@ class PushGraspPolicy:
         q: torch.Tensor | None = None,
         keep_clear: bool = False,
         centre: bool = False,
+        failed: list[tuple[float, float, float]] | None = None,
     ) -> Decision:
         """Best masked action; with probability ``epsilon`` (drawn from ``rng``) a random valid one.
 
@@ -174,6 +175,7 @@ class PushGraspPolicy:
         target between the open fingers (``centred_grasp``).
         """
         self._centre = mask_points(mask, self.workspace) if centre else None
+        self._failed = failed or []
         q = self.q_maps(color, height, mask) if q is None else q
         push_ok, grasp_ok = action_masks(height, mask, self.cfg, self.workspace)
         valid = np.stack([np.broadcast_to(m, q.shape[1:]) for m in (push_ok, grasp_ok)]).copy()
@@ -206,10 +208,23 @@ class PushGraspPolicy:
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
             if points is None:
                 points = standing_points(height, self.workspace, d.x, d.y, radius=0.35, exclude=mask)
-            if not self._hits(points, d):
+            if not self._repeats(d) and not self._hits(points, d):
                 return d
         head, rot, row, col = (int(v) for v in best)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
+
+    def _repeats(self, d: Decision) -> bool:
+        """Whether grasp ``d``, as executed (centred), is one of the ``failed`` grasps (x, y,
+        yaw): within ``EXCLUDE_RADIUS`` cells and a rotation step, either way round. Centring
+        maps cells along the closing axis onto one grasp, which excluding cells cannot stop."""
+        if d.primitive != "grasp" or not self._failed:
+            return False
+        near = EXCLUDE_RADIUS * self.workspace.pixel_size * self.cfg.input_stride
+        step = 2 * math.pi / self.cfg.rotations + 1e-6
+        return any(
+            math.hypot(d.x - x, d.y - y) <= near and abs(math.remainder(d.yaw - yaw, math.pi)) <= step
+            for x, y, yaw in self._failed
+        )
 
     @staticmethod
     def _hits(points: np.ndarray, d: Decision) -> bool:
@@ -264,20 +279,20 @@ class FailedGraspMemory:
     The agent's (``by_place=True``) is by place, since instance ids are new with every
     segmentation: a grasp whose cell still has something standing on it next time failed (a
     held object has left), and its cells, its rotation and the neighbouring ones (either way
-    round) are not tried again until a grasp leaves or a push is made. A failed grasp nudges
-    its object, which cleared the per-object memory, and a brick wedged across its long side
-    was tried again and again.
+    round) are not tried again until a grasp leaves or a push changes the scene; a push that
+    changed nothing (the arm could not reach it) is not tried again either. A failed grasp
+    nudges its object, which cleared the per-object memory, and a push out of reach was
+    repeated 47 times.
     """
 
     def __init__(self, cfg: PushGraspConfig, by_place: bool = False):
         self.cfg, self.by_place = cfg, by_place
         self.exclude: dict = {}
+        self.failed: list[tuple[float, float, float]] = []  # by place: failed grasps as executed
         self.pending: tuple | None = None  # (object, decision, heightmap) of the last grasp
 
     def grasped(self, obj, d: Decision, height: np.ndarray) -> None:
-        self.pending = (obj, d, height) if d.primitive == "grasp" else None
-        if self.by_place and d.primitive == "push":
-            self.exclude.clear()
+        self.pending = (obj, d, height) if d.primitive == "grasp" or self.by_place else None
 
     def update(self, height: np.ndarray, holding: bool) -> None:
         """Called with the next heightmap: did the last grasp fail (and what to remember)?"""
@@ -288,11 +303,20 @@ class FailedGraspMemory:
         if holding:
             return
         cfg, r = self.cfg, EXCLUDE_RADIUS
+        if d.primitive == "push":  # by place only: a push that changed nothing (out of reach)
+            if int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS:
+                self.exclude.clear()
+                self.failed.clear()
+            else:
+                ex = self.exclude.setdefault(None, np.zeros((2, cfg.rotations, cfg.grid, cfg.grid), dtype=bool))
+                ex[0, d.rotation, max(d.row - r, 0) : d.row + r + 1, max(d.col - r, 0) : d.col + r + 1] = True
+            return
         if self.by_place:
             s = cfg.input_stride
             standing = pooled(height > CHANGED_HEIGHT, s)[max(d.row - 1, 0) : d.row + 2, max(d.col - 1, 0) : d.col + 2]
             if not standing.any():
                 self.exclude.clear()  # the object left with the hand: the grasp held
+                self.failed.clear()
                 return
             obj, turns = None, (-1, 0, 1)
         elif int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS:
@@ -300,6 +324,8 @@ class FailedGraspMemory:
             return
         else:
             turns = (0,)
+        if self.by_place:
+            self.failed.append((d.x, d.y, d.yaw))
         ex = self.exclude.setdefault(obj, np.zeros((2, cfg.rotations, cfg.grid, cfg.grid), dtype=bool))
         rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
         for k in turns:
