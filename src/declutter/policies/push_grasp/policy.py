@@ -35,11 +35,7 @@ PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 
 def mask_points(mask: np.ndarray, workspace: WorkspaceConfig) -> np.ndarray:
     """(N, 2) world xy of a heightmap mask's cells."""
-    cells = np.argwhere(mask)
-    b = workspace.bounds
-    return np.stack(
-        [b[0, 0] + (cells[:, 0] + 0.5) * workspace.pixel_size, b[1, 0] + (cells[:, 1] + 0.5) * workspace.pixel_size], 1
-    )
+    return np.stack(workspace.to_world(*np.nonzero(mask)), axis=1).reshape(-1, 2)
 
 
 def _strip(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
@@ -137,6 +133,8 @@ class PushGraspPolicy:
     def __init__(self, net: PushGraspNet, workspace: WorkspaceConfig | None = None):
         self.net = net.eval()
         self.cfg = net.config
+        self._centre: np.ndarray | None = None  # this decision's target cells, if grasps are centred
+        self._failed: list[tuple[float, float, float]] = []  # this decision's grasps not to repeat
         self.workspace = workspace or WorkspaceConfig()
         expected = self.cfg.grid * self.cfg.input_stride
         if self.workspace.shape != (expected, expected):
@@ -253,7 +251,7 @@ class PushGraspPolicy:
         yaw = self.cfg.angle(rot)
         z = None
         if head == 1:
-            if getattr(self, "_centre", None) is not None:
+            if self._centre is not None:
                 x, y = centred_grasp(self._centre, x, y, yaw)
             z = grasp_height_for_top(self._target_top(height, mask, x, y))
         return Decision("grasp" if head == 1 else "push", rot, row, col, q, x, y, yaw, z, explored)
