@@ -123,6 +123,13 @@ def summarize(records: list[dict], setting: str, agent: str, parts: dict) -> dic
         "objects_lost_per_episode": _mean(r["objects_lost"] for r in ran),
         "seconds_per_step": sum(r["wall_time_s"] for r in ran) / steps_total if steps_total else math.nan,
         "decision_seconds_per_step": sum(r["decision_s"] for r in ran) / steps_total if steps_total else math.nan,
+        # Median over episodes of perception + decision time per planning step (places and bin
+        # drops included in the time, as they are part of moving an object).
+        "decision_seconds_per_step_median": (
+            statistics.median(per_step)
+            if (per_step := [r["decision_s"] / r["planning_steps"] for r in ran if r.get("planning_steps")])
+            else math.nan
+        ),
         "failures": failures,
     }
 
