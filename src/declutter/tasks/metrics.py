@@ -201,6 +201,8 @@ def unfinished_objects(world: World, ep: Episode) -> list[dict]:
                 "tipped": world.tilt_deg(who) > 45.0,
                 "lost": world.lost(who),
                 "in_workspace": world.in_workspace(who),
+                "in_bin": world.in_bin(who),
+                "height_m": round(float(world.pose(who)[0][2]), 3),  # high up: hanging in the open hand
             }
         )
     return out
