@@ -129,20 +129,20 @@ def test_keep_clear_picks_a_grasp_whose_hand_misses_a_tall_neighbour():
 
 
 def test_a_grasp_is_slid_along_its_closing_axis_to_the_middle_of_the_target():
-    from declutter.policies.push_grasp.policy import CENTRE_SHIFT_MAX, centred_grasp, mask_points
+    from declutter.policies.push_grasp.policy import CENTRE_SHIFT_MAX, centred_grasp
     from declutter.simulation.heightmap import WorkspaceConfig
 
     ws = WorkspaceConfig()
     rr, cc = np.mgrid[0:256, 0:256]
     disc = np.hypot(rr - 128, cc - 128) < 17  # a 6.8 cm can at the workspace centre (0.5, 0)
-    points = mask_points(disc, ws)
+    points = ws.mask_xy(disc)
     x, y = ws.to_world(128, 128)
     cx, cy = centred_grasp(points, x + 0.02, y, 0.0)  # 2 cm off along the closing axis (x)
     assert abs(cx - x) < 0.003 and cy == pytest.approx(y)
     cx, cy = centred_grasp(points, x, y + 0.02, 0.0)  # off across it: left alone
     assert (cx, cy) == pytest.approx((x, y + 0.02), abs=0.003)
     bar = (abs(rr - 128) < 40) & (abs(cc - 128) < 3)  # 16 cm along x: wider than the open fingers
-    assert centred_grasp(mask_points(bar, ws), x + 0.02, y, 0.0) == pytest.approx((x + 0.02, y))
+    assert centred_grasp(ws.mask_xy(bar), x + 0.02, y, 0.0) == pytest.approx((x + 0.02, y))
     assert centred_grasp(np.zeros((0, 2)), x, y, 0.0) == (x, y)
     assert CENTRE_SHIFT_MAX <= 0.03
 

@@ -103,6 +103,9 @@ def summarize(records: list[dict], setting: str, agent: str, parts: dict) -> dic
     ran = [r for r in records if "planning_steps" in r]
     attempts = sum(r.get("grasp_attempts", 0) for r in ran)
     steps_total = sum(r.get("planning_steps", 0) for r in ran)
+    # Perception + decision time per planning step, per episode (places and bin drops included
+    # in the time, as they are part of moving an object).
+    per_step = [r["decision_s"] / r["planning_steps"] for r in ran if r.get("planning_steps")]
     failures: dict[str, int] = {}
     for r in records:
         if not r.get("completed"):
@@ -123,13 +126,7 @@ def summarize(records: list[dict], setting: str, agent: str, parts: dict) -> dic
         "objects_lost_per_episode": _mean(r["objects_lost"] for r in ran),
         "seconds_per_step": sum(r["wall_time_s"] for r in ran) / steps_total if steps_total else math.nan,
         "decision_seconds_per_step": sum(r["decision_s"] for r in ran) / steps_total if steps_total else math.nan,
-        # Median over episodes of perception + decision time per planning step (places and bin
-        # drops included in the time, as they are part of moving an object).
-        "decision_seconds_per_step_median": (
-            statistics.median(per_step)
-            if (per_step := [r["decision_s"] / r["planning_steps"] for r in ran if r.get("planning_steps")])
-            else math.nan
-        ),
+        "decision_seconds_per_step_median": statistics.median(per_step) if per_step else math.nan,
         "failures": failures,
     }
 

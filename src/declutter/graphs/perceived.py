@@ -115,18 +115,16 @@ def perceive(
             cache.update(key=key, goal=goal)
     done = placed(current, goal, match, ws)
     pieces = fragments(current, match)
+    unfilled = unfilled_goals(current, goal, match)
     endgame = all(i in done for i, g in match.items() if g is not None)
     if endgame:
-        extra = matcher.pair_leftovers(
-            [i for i, g in match.items() if g is None and i not in pieces], unfilled_goals(current, goal, match)
-        )
+        extra = matcher.pair_leftovers([i for i, g in match.items() if g is None and i not in pieces], unfilled)
         if extra:
             match = {**match, **extra}
             done = placed(current, goal, match, ws)
             pieces = fragments(current, match)
-    return PerceivedScene(
-        current, goal, match, done, seg, view.colour, view.height, pieces, unfilled_goals(current, goal, match), endgame
-    )
+            unfilled = unfilled_goals(current, goal, match)
+    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame)
 
 
 def placed(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], ws: WorkspaceConfig) -> set[int]:

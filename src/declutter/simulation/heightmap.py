@@ -41,6 +41,10 @@ class WorkspaceConfig:
         b = self.bounds
         return b[0, 0] + (row + 0.5) * self.pixel_size, b[1, 0] + (col + 0.5) * self.pixel_size
 
+    def mask_xy(self, mask: np.ndarray) -> np.ndarray:
+        """(N, 2) world (x, y) of the centres of a heightmap mask's cells."""
+        return np.stack(self.to_world(*np.nonzero(mask)), axis=1).reshape(-1, 2)
+
 
 def _project(depth, intrinsics, extrinsics, workspace: WorkspaceConfig):
     """Cells (rows, cols), heights and source-pixel indices of the visible points, lowest first."""

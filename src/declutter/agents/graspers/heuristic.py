@@ -60,7 +60,7 @@ class HeuristicGrasper(Grasper):
 
     # ------------------------------------------------------------------ geometry
     def _cells_xy(self, mask: np.ndarray) -> np.ndarray:
-        return np.stack(self.workspace.to_world(*np.nonzero(mask)), axis=1)
+        return self.workspace.mask_xy(mask)
 
     def _all_xyz(self, height: np.ndarray, above: float) -> np.ndarray:
         rows, cols = np.nonzero(height > above)

@@ -118,34 +118,31 @@ class LearnedPlacer(Placer):
         anchor = grasp_point(view.mask, self.policy.workspace) if view.mask.any() else None
         if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
             d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor)
-            self.last = d.to_dict()
-            if d.to == "buffer":
-                self._last_buffer = (d.x, d.y)
-                return Action("place", d.x, d.y, d.yaw, info={"to": "buffer", "why": "unpaired; a goal is unfilled"})
-            return Action("place_in_bin", info={"why": "matched to no goal object; no buffer free"})
-        d = self.policy.decide(
-            goal_color,
-            goal_height,
-            view.color,
-            view.height,
-            view.mask,
-            (grasp.x, grasp.y),
-            grasp_yaw,
-            now_height,
-            goal_region=self._region,
-            allow_buffer=not self._from_last_buffer(grasp),
-            fingertip_z=release_fingertip_z(grasp.z),
-            anchor_xy=anchor,
-            turn_prior=self._turn_prior,
-            avoid_turns=self._failed_turns,
-        )
-        if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
-            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor)
-        if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
-            self._failed_turns.append(d.turn)
+        else:
+            d = self.policy.decide(
+                goal_color,
+                goal_height,
+                view.color,
+                view.height,
+                view.mask,
+                (grasp.x, grasp.y),
+                grasp_yaw,
+                now_height,
+                goal_region=self._region,
+                allow_buffer=not self._from_last_buffer(grasp),
+                fingertip_z=release_fingertip_z(grasp.z),
+                anchor_xy=anchor,
+                turn_prior=self._turn_prior,
+                avoid_turns=self._failed_turns,
+            )
+            if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
+                d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor)
+            if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
+                self._failed_turns.append(d.turn)
         self.last = d.to_dict()
         if d.to == "buffer":
             self._last_buffer = (d.x, d.y)
+        why = {} if self._matched else {"why": "unpaired while a goal is unfilled"}
         if d.to == "bin":
-            return Action("place_in_bin", info={"score": d.score, "none_logit": d.none_logit})
-        return Action("place", d.x, d.y, d.yaw, z=d.lift, info={"to": d.to, "turn": d.turn, "score": d.score})
+            return Action("place_in_bin", info={"score": d.score, "none_logit": d.none_logit, **why})
+        return Action("place", d.x, d.y, d.yaw, z=d.lift, info={"to": d.to, "turn": d.turn, "score": d.score, **why})

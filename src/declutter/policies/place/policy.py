@@ -68,9 +68,14 @@ def carry(point: np.ndarray, frm: np.ndarray, to: np.ndarray, turn: float) -> np
 def grasp_point(mask: np.ndarray, ws: WorkspaceConfig, offset=(0.0, 0.0)) -> np.ndarray:
     """The object's cell (world x, y) nearest to its mask centroid moved by ``offset``: grasp
     points lie on the object."""
-    xy = np.stack(ws.to_world(*np.nonzero(mask)), axis=1)
+    xy = ws.mask_xy(mask)
     aim = xy.mean(axis=0) + offset
     return xy[int(np.argmin(np.linalg.norm(xy - aim, axis=1)))]
+
+
+def turn_distance(angles: np.ndarray, turn: float) -> np.ndarray:
+    """How far (rad, in [0, pi]) each of ``angles`` is from ``turn``, the short way round."""
+    return np.abs((angles - turn + math.pi) % (2 * math.pi) - math.pi)
 
 
 def goal_input(color: np.ndarray, height: np.ndarray, cfg: PlaceConfig) -> torch.Tensor:
@@ -178,11 +183,11 @@ class PlacePolicy:
         yaws = [wrist_yaw(grasp_yaw, float(a)) for a in angles]
         feasible = np.array([y is not None for y in yaws])
         if turn_prior is not None:
-            near = np.abs((angles.numpy() - turn_prior + math.pi) % (2 * math.pi) - math.pi) <= TURN_WINDOW + 1e-4
+            near = turn_distance(angles.numpy(), turn_prior) <= TURN_WINDOW + 1e-4
             if (feasible & near).any():
                 feasible &= near
         for failed in avoid_turns:
-            near = np.abs((angles.numpy() - failed + math.pi) % (2 * math.pi) - math.pi) < AVOID_TURN
+            near = turn_distance(angles.numpy(), failed) < AVOID_TURN
             if (feasible & ~near).any():
                 feasible &= ~near
         logits = np.where(feasible[:, None, None], logits, -np.inf)

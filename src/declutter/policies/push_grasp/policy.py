@@ -33,11 +33,6 @@ CENTRE_SHIFT_MAX = 0.03  # m: a grasp is moved at most this far along its closin
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 
 
-def mask_points(mask: np.ndarray, workspace: WorkspaceConfig) -> np.ndarray:
-    """(N, 2) world xy of a heightmap mask's cells."""
-    return np.stack(workspace.to_world(*np.nonzero(mask)), axis=1).reshape(-1, 2)
-
-
 def _strip(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
     """Closing-axis coordinates of the target cells between the open fingers of a grasp."""
     c, s = math.cos(yaw), math.sin(yaw)
@@ -164,15 +159,16 @@ class PushGraspPolicy:
     ) -> Decision:
         """Best masked action; with probability ``epsilon`` (drawn from ``rng``) a random valid one.
 
-        ``exclude`` (2, rotations, grid, grid) bool marks actions not to repeat (a grasp that
-        just failed on an unchanged scene); ``q`` reuses Q-maps already computed for this input.
+        ``exclude`` (2, rotations, grid, grid) bool marks actions not to repeat (see
+        ``FailedGraspMemory``), and ``failed`` the failed grasps as executed (x, y, yaw), checked
+        with ``keep_clear``; ``q`` reuses Q-maps already computed for this input.
         ``keep_clear``: of the ``CLEAR_CANDIDATES`` best actions, the first whose gripper meets
         no other standing object is taken (see ``_hits``): training rewards a held target and
         a changed scene, nothing else, so the network does not mind a hand that topples a
         neighbour. ``centre``: a grasp is slid along its closing axis to the middle of the
         target between the open fingers (``centred_grasp``).
         """
-        self._centre = mask_points(mask, self.workspace) if centre else None
+        self._centre = self.workspace.mask_xy(mask) if centre else None
         self._failed = failed or []
         q = self.q_maps(color, height, mask) if q is None else q
         push_ok, grasp_ok = action_masks(height, mask, self.cfg, self.workspace)
@@ -301,34 +297,38 @@ class FailedGraspMemory:
         if holding:
             return
         cfg, r = self.cfg, EXCLUDE_RADIUS
+        changed = int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS
+        rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
         if d.primitive == "push":  # by place only: a push that changed nothing (out of reach)
-            if int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS:
-                self.exclude.clear()
-                self.failed.clear()
+            if changed:
+                self.forget()
             else:
-                ex = self.exclude.setdefault(None, np.zeros((2, cfg.rotations, cfg.grid, cfg.grid), dtype=bool))
-                ex[0, d.rotation, max(d.row - r, 0) : d.row + r + 1, max(d.col - r, 0) : d.col + r + 1] = True
+                self._mask(None)[0, d.rotation, rows, cols] = True
             return
         if self.by_place:
-            s = cfg.input_stride
-            standing = pooled(height > CHANGED_HEIGHT, s)[max(d.row - 1, 0) : d.row + 2, max(d.col - 1, 0) : d.col + 2]
-            if not standing.any():
-                self.exclude.clear()  # the object left with the hand: the grasp held
-                self.failed.clear()
+            standing = pooled(height > CHANGED_HEIGHT, cfg.input_stride)
+            if not standing[max(d.row - 1, 0) : d.row + 2, max(d.col - 1, 0) : d.col + 2].any():
+                self.forget()  # the object left with the hand: the grasp held
                 return
             obj, turns = None, (-1, 0, 1)
-        elif int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS:
+            self.failed.append((d.x, d.y, d.yaw))
+        elif changed:
             self.exclude.pop(obj, None)  # the scene moved: every grasp is worth a new look
             return
         else:
             turns = (0,)
-        if self.by_place:
-            self.failed.append((d.x, d.y, d.yaw))
-        ex = self.exclude.setdefault(obj, np.zeros((2, cfg.rotations, cfg.grid, cfg.grid), dtype=bool))
-        rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
+        ex = self._mask(obj)
         for k in turns:
             for rot in (d.rotation + k, d.rotation + k + cfg.rotations // 2):
                 ex[1, rot % cfg.rotations, rows, cols] = True
+
+    def forget(self) -> None:
+        self.exclude.clear()
+        self.failed.clear()
+
+    def _mask(self, key) -> np.ndarray:
+        cfg = self.cfg
+        return self.exclude.setdefault(key, np.zeros((2, cfg.rotations, cfg.grid, cfg.grid), dtype=bool))
 
     def excluded(self, obj) -> np.ndarray | None:
         return self.exclude.get(None if self.by_place else obj)
