@@ -179,3 +179,20 @@ def test_the_agents_failed_grasp_memory_is_by_place_until_a_grasp_holds_or_a_pus
     per_object.grasped(7, grasp, height)
     per_object.update(np.roll(height, 10, axis=0), holding=False)
     assert per_object.excluded(7) is None
+
+
+def test_a_blocked_grasp_rules_out_its_rotation_over_the_whole_object():
+    from declutter.policies.push_grasp.policy import BLOCKED_RADIUS, EXCLUDE_RADIUS, Decision, FailedGraspMemory
+
+    cfg = PushGraspConfig(trunk="tiny")
+    height = np.zeros((256, 256), np.float32)
+    height[80:100, 80:100] = 0.05
+    grasp = Decision("grasp", 3, 45, 45, 1.0, 0.0, 0.0, 0.0, 0.05)
+    far = 45 + (EXCLUDE_RADIUS + BLOCKED_RADIUS) // 2  # beyond an ordinary failure's reach
+    for blocked in (False, True):
+        memory = FailedGraspMemory(cfg, by_place=True)
+        memory.grasped(7, grasp, height)
+        memory.update(height, holding=False, blocked=blocked)
+        ex = memory.excluded(7)
+        assert ex[1, 3, far, 45] == blocked and ex[1, 4, far, 45] == blocked
+        assert not ex[1, 7, 45, 45]  # the rotation across it stays open

@@ -61,6 +61,7 @@ def observe(
         extrinsics=g.extrinsics,
         holding=prim.holding(),
         step=step,
+        last_outcome=prim.last_reason,
     )
     return obs, image
 

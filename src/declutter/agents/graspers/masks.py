@@ -55,6 +55,12 @@ class MaskSource(ABC):
         ``PerceivedScene.may_be_target``); False where pairing is certain."""
         return False
 
+    def lifted_with(self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float) -> list:
+        """Other objects of the grasp-time frame with at least ``share`` of their ``seen``
+        cells in ``gone`` (heightmap cells emptied by the grasp): pieces of the object in the
+        hand that the segmentation split off. None where objects are bodies, not instances."""
+        return []
+
 
 class OracleBodyMasks(MaskSource):
     """The simulator's mask of a body (privileged: an oracle part)."""
@@ -119,6 +125,20 @@ class SequencerInstanceMasks(MaskSource):
     def may_be_target(self, obs: Observation, obj) -> bool:
         scene = self.sequencer.last_scene
         return scene is not None and scene.may_be_target(obj)
+
+    def lifted_with(self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float) -> list:
+        scene = self.sequencer.last_scene
+        if scene is None or scene.current.shape != gone.shape:
+            return []
+        out = []
+        for i in np.unique(scene.current):
+            cells = scene.current == i
+            visible = int((cells & seen).sum())
+            if i < 0 or i == obj or i in scene.done or visible < share * share * cells.sum():
+                continue  # mostly under the hand: cannot tell
+            if (gone & cells & seen).sum() >= share * visible:
+                out.append(int(i))
+        return out
 
 
 def target_view(obs: Observation, image_mask: np.ndarray, workspace: WorkspaceConfig) -> TargetView:

@@ -24,6 +24,12 @@ from declutter.simulation.primitives import normalize_grasp_yaw, release_fingert
 from declutter.simulation.robot import WRIST_YAW_WINDOW, Panda
 
 BUFFER_LOOP_RADIUS = 0.04  # m
+# What the grasp lifted: heightmap cells at least this much lower after it than before. An
+# instance with this share of its cells among them came up in the hand (a piece of the grasped
+# object that the segmentation split off, or the object itself when a piece was grasped).
+LIFTED_DROP_M = 0.01
+LIFTED_SHARE = 0.5  # of the cells the hand does not hide
+HAND_ABOVE_M = 0.05
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
 
 
@@ -49,6 +55,7 @@ class LearnedPlacer(Placer):
         self.policy, self.masks, self.use_matching = policy, masks, use_matching
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
+        self.last_lifted: list = []
 
     @classmethod
     def from_pretrained(
@@ -61,6 +68,7 @@ class LearnedPlacer(Placer):
         self._grasp: tuple[TargetView, Action] | None = None
         self._goal: tuple | None = None
         self._region, self._matched, self._turn_prior, self._maybe = None, True, None, False
+        self._obj, self._lift_checked = None, True
         self._tries = 0
         self._failed_turns: list[float] = []
         self._last_buffer: tuple[float, float] | None = None
@@ -81,6 +89,7 @@ class LearnedPlacer(Placer):
         if self._turn_prior is not None:
             action = replace(action, yaw=grasp_yaw_for_turn(normalize_grasp_yaw(action.yaw), self._turn_prior))
         self._grasp = (self.masks.view(obs, obj, ws), action)
+        self._obj, self._lift_checked, self.last_lifted = obj, False, []
         self._tries = 0
         self._failed_turns: list[float] = []
         return action
@@ -99,11 +108,42 @@ class LearnedPlacer(Placer):
         b = self._last_buffer
         return b is not None and (grasp.x - b[0]) ** 2 + (grasp.y - b[1]) ** 2 < BUFFER_LOOP_RADIUS**2
 
+    def _adopt_lifted(self, obs: Observation) -> None:
+        """Compare the table before and after the grasp: pieces of the held object that the
+        segmentation split off join its template, and an unpaired piece whose lift took a
+        paired one with it is that target (a screwdriver's handle cut off its shaft was binned)."""
+        self._lift_checked = True
+        view, grasp = self._grasp
+        ws = self.policy.workspace
+        _, now = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, ws)
+        # The hand holds the object over the grasp point now: cells it hides tell nothing.
+        seen = now < view.height + HAND_ABOVE_M
+        others = self.masks.lifted_with(obs, self._obj, view.height - now > LIFTED_DROP_M, seen, LIFTED_SHARE)
+        if self._matched:  # only unpaired pieces join a paired object (a paired one is another object)
+            others = [j for j in others if self.masks.goal_region(obs, j, ws) is None]
+        if not others:
+            return
+        mask = view.mask.copy()
+        for j in others:
+            mask |= self.masks.view(obs, j, ws).mask
+        self._grasp = (TargetView(view.color, view.height, mask), grasp)
+        self.last_lifted = others
+        if self._matched:
+            return
+        for j in others:
+            region = self.masks.goal_region(obs, j, ws)
+            if region is not None:
+                self._region, self._matched, self._maybe = region, True, False
+                self._turn_prior = self.masks.goal_turn(obs, j)
+                return
+
     def plan(self, obs: Observation) -> Action:
         if self._grasp is None or obs.rgb is None:
             return Action("place_in_bin", info={"why": "no grasp view"})
+        if not self._lift_checked and self.use_matching:
+            self._adopt_lifted(obs)
         view, grasp = self._grasp
-        if not self._matched and not (self._maybe and not self._from_last_buffer(grasp)):
+        if not self._matched and not self._maybe:
             return Action("place_in_bin", info={"why": "matched to no goal object"})
         # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
         grasp_yaw = normalize_grasp_yaw(grasp.yaw)

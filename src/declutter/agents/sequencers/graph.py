@@ -113,11 +113,14 @@ class GraphSequencer(Sequencer):
         # A non-target in nobody's way (it lies on no goal and its removal opens no target a
         # straight path from the robot) waits until the targets are placed: the bin is for
         # good, and with fewer objects about the matcher may yet find it a goal (``perceive``).
+        # One that may still be the object of a goal nothing fills (a toppled target the
+        # matcher no longer knows) waits even if it is in the way, unless it lies on a goal:
+        # moved early it can only go to a buffer, and it was moved from buffer to buffer.
         targets = {i for i in candidates if scene.match.get(i) is not None}
         later = [
             scene.match.get(i) is None
             and not scene.covers_a_goal(i)
-            and not (robot_neighbours(without[k]) & targets) - reach
+            and (scene.may_be_target(i) or not (robot_neighbours(without[k]) & targets) - reach)
             for k, i in enumerate(candidates)
         ]
         self.last = {"candidates": candidates, "score": np.asarray(score).tolist(), "goal_taken": taken}

@@ -263,6 +263,7 @@ class PushGraspPolicy:
 
 CHANGED_HEIGHT, CHANGED_CELLS = 0.01, 300  # a heightmap changed this much shows a changed scene
 EXCLUDE_RADIUS = 3  # network cells around a failed grasp not to try again
+BLOCKED_RADIUS = 12  # network cells (4.8 cm) for a blocked one: the whole of a hand-sized object
 
 
 class FailedGraspMemory:
@@ -288,8 +289,11 @@ class FailedGraspMemory:
     def grasped(self, obj, d: Decision, height: np.ndarray) -> None:
         self.pending = (obj, d, height) if d.primitive == "grasp" or self.by_place else None
 
-    def update(self, height: np.ndarray, holding: bool) -> None:
-        """Called with the next heightmap: did the last grasp fail (and what to remember)?"""
+    def update(self, height: np.ndarray, holding: bool, blocked: bool = False) -> None:
+        """Called with the next heightmap: did the last grasp fail (and what to remember)?
+        ``blocked``: it could not be made there at that rotation (its descent stopped on the
+        object, wider than the open hand that way round, or the arm could not reach it): that
+        rotation and its neighbours are not tried anywhere near it (by place)."""
         if self.pending is None:
             return
         obj, d, before = self.pending
@@ -311,6 +315,9 @@ class FailedGraspMemory:
                 self.forget()  # the object left with the hand: the grasp held
                 return
             obj, turns = None, (-1, 0, 1)
+            if blocked:
+                r = BLOCKED_RADIUS
+                rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
             self.failed.append((d.x, d.y, d.yaw))
         elif changed:
             self.exclude.pop(obj, None)  # the scene moved: every grasp is worth a new look
