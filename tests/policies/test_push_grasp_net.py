@@ -181,18 +181,34 @@ def test_the_agents_failed_grasp_memory_is_by_place_until_a_grasp_holds_or_a_pus
     assert per_object.excluded(7) is None
 
 
-def test_a_blocked_grasp_rules_out_its_rotation_over_the_whole_object():
-    from declutter.policies.push_grasp.policy import BLOCKED_RADIUS, EXCLUDE_RADIUS, Decision, FailedGraspMemory
+def test_a_grasp_out_of_reach_rules_out_its_rotation_over_the_whole_object():
+    from declutter.policies.push_grasp.policy import EXCLUDE_RADIUS, UNREACHABLE_RADIUS, Decision, FailedGraspMemory
 
     cfg = PushGraspConfig(trunk="tiny")
     height = np.zeros((256, 256), np.float32)
     height[80:100, 80:100] = 0.05
     grasp = Decision("grasp", 3, 45, 45, 1.0, 0.0, 0.0, 0.0, 0.05)
-    far = 45 + (EXCLUDE_RADIUS + BLOCKED_RADIUS) // 2  # beyond an ordinary failure's reach
-    for blocked in (False, True):
+    far = 45 + (EXCLUDE_RADIUS + UNREACHABLE_RADIUS) // 2  # beyond an ordinary failure's reach
+    for unreachable in (False, True):
         memory = FailedGraspMemory(cfg, by_place=True)
         memory.grasped(7, grasp, height)
-        memory.update(height, holding=False, blocked=blocked)
+        memory.update(height, holding=False, unreachable=unreachable)
         ex = memory.excluded(7)
-        assert ex[1, 3, far, 45] == blocked and ex[1, 4, far, 45] == blocked
+        assert ex[1, 3, far, 45] == unreachable and ex[1, 4, far, 45] == unreachable
         assert not ex[1, 7, 45, 45]  # the rotation across it stays open
+
+
+def test_a_target_as_wide_as_the_open_hand_is_not_grasped_that_way_round():
+    color = np.full((256, 256, 3), 90, np.uint8)
+    height = np.zeros((256, 256), np.float32)
+    rr, cc = np.mgrid[0:256, 0:256]
+    u, v = (rr - 128 + cc - 128) / np.sqrt(2), (cc - 128 - (rr - 128)) / np.sqrt(2)
+    cube = (np.abs(u) < 14.5) & (np.abs(v) < 14.5)  # a 5.8 cm cube turned 45 degrees
+    height[cube] = 0.057
+    q = torch.zeros(2, TINY.rotations, 128, 128)
+    q[1, 0, 62:67, 62:67] = 2.0  # the network likes closing along x over the middle: across the 8.2 cm diagonal
+    q[1, 2, 62:67, 62:67] = 1.0  # closing at 45 degrees, across two faces
+    policy = PushGraspPolicy(PushGraspNet(TINY))
+    assert policy.decide(color, height, cube, q=q, keep_clear=True).rotation == 0  # without centring: not measured
+    d = policy.decide(color, height, cube, q=q, keep_clear=True, centre=True)
+    assert d.primitive == "grasp" and d.rotation == 2

@@ -81,20 +81,3 @@ def test_place_in_bin_lands_in_the_tray(world):
     result = prim.place_in_bin()
     world.settle()
     assert result.success and world.in_bin(body) and not prim.holding()
-
-
-def test_grasp_stops_when_a_fingertip_lands_on_the_object(world):
-    """A cube turned 45 degrees to the closing axis is wider (8.1 cm) than the open hand: the
-    descent stops on it instead of closing on it and jamming it in the fingers."""
-    model = next(m for m in resolve_objects("test") if m.name == "077_rubiks_cube")
-    body = world.add_object(model, 0.5, 0.0, 0.0)
-    world.settle()
-    prim = Primitives(world)
-    pos, _ = world.pose(body)
-    g = plan_grasps(world.surface_points(body), np.zeros((0, 3)), pos[:2])[0]
-    face_yaw = g.yaw  # the planner closes across two faces
-    result = prim.grasp(pos[0], pos[1], face_yaw + math.pi / 4, g.z)
-    world.settle()
-    assert result.reason == "blocked" and not prim.holding()
-    assert world.pose(body)[0][2] < model.origin_height + 0.01  # still on the table
-    assert prim.grasp(pos[0], pos[1], face_yaw, g.z).success  # across two faces it holds

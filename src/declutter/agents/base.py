@@ -26,8 +26,8 @@ class Observation:
     extrinsics: np.ndarray  # (4, 4) camera-to-world
     holding: bool  # the finger gap shows something between the fingers
     step: int = 0
-    # How the last primitive ended, as the robot's own sensing tells (``PrimitiveResult.reason``:
-    # "blocked" is a fingertip that came down on an object); None before the first.
+    # How the last primitive ended, as the robot's own sensing tells (``PrimitiveResult.reason``,
+    # say "ik_failed": the arm could not reach it); None before the first.
     last_outcome: str | None = None
 
 

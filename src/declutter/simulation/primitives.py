@@ -18,8 +18,6 @@ SAFE_Z = 0.32  # grasp-target height for moves above the clutter
 PARK = (0.18, 0.0, 0.45)  # out of the camera's view of the workspace
 HELD_GAP = 0.004  # finger gap (m) above which something is between the fingers
 PUSH_LENGTH = 0.10
-LANDED_LOAD_N = 2.0  # upward fingertip force (N) that stops a grasp's descent (0 N in ordinary ones)
-WEDGED_LOAD_N = 20.0  # so does this much finger contact force in any direction (jams felt 85-145 N)
 RELEASE_LOAD_N = 0.5  # finger contact force above which a released object still hangs on
 RELEASE_TWIST = 0.35  # rad of wrist turn, either way, that frees an object caught in the open fingers
 CARRY_YAW_STEP = 0.03  # rad of wrist turn per waypoint while carrying (~2.4 rad/s)
@@ -31,7 +29,7 @@ PLACE_ABOVE_GRASP = 0.008  # an object is set down this much higher than it was 
 class PrimitiveResult:
     primitive: str
     success: bool
-    reason: str = "ok"  # ok | ik_failed | nothing_grasped | blocked | dropped | stuck | collision | not_holding
+    reason: str = "ok"  # ok | ik_failed | nothing_grasped | dropped | stuck | collision | not_holding
     params: dict = field(default_factory=dict)
     finger_gap: float = 0.0
     sim_steps: int = 0
@@ -97,13 +95,6 @@ class Primitives:
             name, success, reason, params, self.robot.finger_gap(), self.world.sim_steps - start_steps
         )
 
-    def _fingertip_landed(self) -> bool:
-        """An open fingertip bears on something from above, or the open fingers squeeze
-        something between them. A cube turned 45 degrees to the closing axis (its 8.1 cm
-        diagonal over the 8 cm opening) is the usual case: closed on, it jams in the open hand
-        and cannot be let go of at the place. Ordinary descents feel 0 N."""
-        return self.robot.fingertip_support() > LANDED_LOAD_N or self.robot.finger_load() > WEDGED_LOAD_N
-
     def park(self) -> None:
         """Lift straight up, then go to the parking pose out of the camera's view."""
         pos, yaw = self.robot.grasp_target_pose()
@@ -124,10 +115,7 @@ class Primitives:
             return self._result("grasp", False, "ik_failed", params, start)
         self.robot.open_gripper(steps=10)
         self.robot.move_to([x, y, SAFE_Z], yaw)
-        if not self.robot.move_to([x, y, z], yaw, slow=True, guard=self._fingertip_landed):
-            if self._fingertip_landed():  # a fingertip came down on an object: closing would jam it
-                self.park()
-                return self._result("grasp", False, "blocked", params, start)
+        self.robot.move_to([x, y, z], yaw, slow=True)
         self.robot.close_gripper()
         # Check low, 3 cm up: a miss opened high up dropped (or carried off) what it squeezed out.
         self.robot.move_to([x, y, z + 0.03], yaw, slow=True)

@@ -9,7 +9,6 @@ targets along straight Cartesian lines while the simulation steps.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,20 +145,11 @@ class Panda:
             forces=[self.cfg.finger_force] * 2,
         )
 
-    def move_to(
-        self,
-        pos,
-        yaw: float,
-        slow: bool = False,
-        settle_steps: int = 120,
-        yaw_step: float = 0.08,
-        guard: Callable[[], bool] | None = None,
-    ) -> bool:
+    def move_to(self, pos, yaw: float, slow: bool = False, settle_steps: int = 120, yaw_step: float = 0.08) -> bool:
         """Straight Cartesian move of the grasp target; False if the pose is not reached.
 
         ``yaw`` is absolute (not wrapped): the wrist turns from the commanded yaw to it
-        literally, so callers keep it within ``WRIST_YAW_WINDOW``. A guarded move stops at the
-        first waypoint where ``guard()`` is true (the arm holds still there) and returns False.
+        literally, so callers keep it within ``WRIST_YAW_WINDOW``.
         """
         start, _ = self.grasp_target_pose()
         start_yaw = self.yaw_cmd
@@ -173,9 +163,6 @@ class Panda:
             self._hold_arm(q)
             for _ in range(self.cfg.step_per_waypoint):
                 self._step()
-            if guard is not None and guard():
-                self.yaw_cmd = start_yaw + t * dyaw
-                return False
         self.yaw_cmd = yaw
         q = self.ik(pos, yaw)
         self._hold_arm(q)
@@ -228,17 +215,6 @@ class Panda:
         """Total contact force (N) on the fingers from other bodies: what finger torque sensing reads."""
         return float(
             sum(c[9] for c in self.p.getContactPoints(bodyA=self.body) if c[3] in FINGER_JOINTS and c[2] != self.body)
-        )
-
-    def fingertip_support(self) -> float:
-        """Upward contact force (N) on the fingers: something under a fingertip bears the hand
-        (what the wrist's force sensing reads as the open hand comes down on an object)."""
-        return float(
-            sum(
-                c[9] * c[7][2]
-                for c in self.p.getContactPoints(bodyA=self.body)
-                if c[3] in FINGER_JOINTS and c[2] != self.body and c[7][2] > 0.7
-            )
         )
 
     def open_gripper(self, steps: int = 40) -> None:

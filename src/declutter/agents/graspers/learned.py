@@ -39,7 +39,7 @@ class LearnedGrasper(Grasper):
         view = self.masks.view(obs, obj, self.policy.workspace)
         if not view.mask.any():
             return None
-        self.memory.update(view.height, obs.holding, blocked=obs.last_outcome in ("blocked", "ik_failed"))
+        self.memory.update(view.height, obs.holding, unreachable=obs.last_outcome == "ik_failed")
         d = self.policy.decide(
             view.color,
             view.height,

@@ -30,6 +30,11 @@ CLEAR_CANDIDATES = 200  # best actions checked for a gripper clear of neighbours
 GRASP_TOP_RADIUS = 0.012  # m: the target's top near the grasp point sets the grasp height
 CENTRE_SLAB = 0.01  # m: half-width across the closing axis of the target strip a grasp is centred on
 CENTRE_SHIFT_MAX = 0.03  # m: a grasp is moved at most this far along its closing axis
+# m: a target strip this wide between the open fingers is not grasped (with ``keep_clear``).
+# Measured on lone test objects at every 10 degrees: soup can 6.8-7.9 cm (7.9 at one angle of
+# 48), tennis ball 6.0-7.2, padlock 4.6-8.1, cube 6.3-8.6 (7.9-8.6 where it jammed), brick
+# 5.6-9.6 (8.1-9.6 where it jammed). The open hand is 8 cm.
+WIDE_TARGET = 0.079
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 
 
@@ -202,7 +207,7 @@ class PushGraspPolicy:
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
             if points is None:
                 points = standing_points(height, self.workspace, d.x, d.y, radius=0.35, exclude=mask)
-            if not self._repeats(d) and not self._hits(points, d):
+            if not self._repeats(d) and not self._hits(points, d) and not self._too_wide(d):
                 return d
         head, rot, row, col = (int(v) for v in best)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
@@ -219,6 +224,16 @@ class PushGraspPolicy:
             math.hypot(d.x - x, d.y - y) <= near and abs(math.remainder(d.yaw - yaw, math.pi)) <= step
             for x, y, yaw in self._failed
         )
+
+    def _too_wide(self, d: Decision) -> bool:
+        """Whether the target, across the closing axis of grasp ``d``, is as wide as the open
+        hand (``WIDE_TARGET``): the fingers come down on it or wedge it between them, and a
+        wedged object is not let go of at the place (a Rubik's cube turned 45 degrees to the
+        axis, its 8.1 cm diagonal over the 8 cm opening, was carried off to the parking pose)."""
+        if d.primitive != "grasp" or self._centre is None or not len(self._centre):
+            return False
+        strip = _strip(self._centre, d.x, d.y, d.yaw)
+        return strip.size > 0 and float(strip.max() - strip.min()) >= WIDE_TARGET
 
     @staticmethod
     def _hits(points: np.ndarray, d: Decision) -> bool:
@@ -263,7 +278,7 @@ class PushGraspPolicy:
 
 CHANGED_HEIGHT, CHANGED_CELLS = 0.01, 300  # a heightmap changed this much shows a changed scene
 EXCLUDE_RADIUS = 3  # network cells around a failed grasp not to try again
-BLOCKED_RADIUS = 12  # network cells (4.8 cm) for a blocked one: the whole of a hand-sized object
+UNREACHABLE_RADIUS = 12  # network cells (4.8 cm) for one out of reach: the whole of a hand-sized object
 
 
 class FailedGraspMemory:
@@ -289,11 +304,11 @@ class FailedGraspMemory:
     def grasped(self, obj, d: Decision, height: np.ndarray) -> None:
         self.pending = (obj, d, height) if d.primitive == "grasp" or self.by_place else None
 
-    def update(self, height: np.ndarray, holding: bool, blocked: bool = False) -> None:
+    def update(self, height: np.ndarray, holding: bool, unreachable: bool = False) -> None:
         """Called with the next heightmap: did the last grasp fail (and what to remember)?
-        ``blocked``: it could not be made there at that rotation (its descent stopped on the
-        object, wider than the open hand that way round, or the arm could not reach it): that
-        rotation and its neighbours are not tried anywhere near it (by place)."""
+        ``unreachable``: the arm could not reach it at that rotation, so that rotation and its
+        neighbours are not tried anywhere near it either (by place): the Q-network's next pick
+        was the same rotation a few cells on, out of reach again."""
         if self.pending is None:
             return
         obj, d, before = self.pending
@@ -315,8 +330,8 @@ class FailedGraspMemory:
                 self.forget()  # the object left with the hand: the grasp held
                 return
             obj, turns = None, (-1, 0, 1)
-            if blocked:
-                r = BLOCKED_RADIUS
+            if unreachable:
+                r = UNREACHABLE_RADIUS
                 rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
             self.failed.append((d.x, d.y, d.yaw))
         elif changed:
