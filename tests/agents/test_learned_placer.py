@@ -72,17 +72,21 @@ def test_an_unpaired_piece_that_lifted_a_paired_one_goes_to_that_goal(monkeypatc
     assert np.array_equal(view.mask, (scene.current == 1) | (scene.current == 2))  # one template
 
 
-def test_a_paired_object_keeps_its_goal_and_takes_only_unpaired_pieces(monkeypatch):
+def test_a_paired_object_is_not_looked_at_again():
     scene = _scene()
     sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=None)
     placer = LearnedPlacer(
         PlacePolicy.from_pretrained(placer_module.DEFAULT_WEIGHTS), SequencerInstanceMasks(sequencer)
     )
     placer.reset()
-    obs = _obs()
-    placer.observe_grasp(obs, 2, Action("grasp", 0.45, 0.0, 0.0))
-    after = np.zeros_like(scene.height)  # everything vanished: 1 (unpaired) and 3 (unpaired) too
-    after[(scene.current == 4)] = 0.02
-    monkeypatch.setattr(placer_module, "project_heightmap", lambda *a, **k: (scene.color, after))
-    placer._adopt_lifted(obs)
-    assert placer.last_lifted == [1, 3] and np.array_equal(placer._region, scene.goal == 7)
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.0, 0.0))
+
+    def second_look(obs):
+        raise AssertionError("a paired object's place needs no second look")
+
+    placer._adopt_lifted = second_look
+    img = np.zeros((480, 640, 3), np.uint8)
+    depth = np.full((480, 640), 1.0, np.float32)
+    obs = Observation(img, depth, img, depth, np.array([[615.0, 0, 320], [0, 615, 240], [0, 0, 1]]), np.eye(4), True)
+    placer.plan(obs)  # goes to its goal region (or a buffer): no look at what lifted
+    assert placer.last_lifted == [] and np.array_equal(placer._region, scene.goal == 7)

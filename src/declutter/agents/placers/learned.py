@@ -25,8 +25,8 @@ from declutter.simulation.robot import WRIST_YAW_WINDOW, Panda
 
 BUFFER_LOOP_RADIUS = 0.04  # m
 # What the grasp lifted: heightmap cells at least this much lower after it than before. An
-# instance with this share of its cells among them came up in the hand (a piece of the grasped
-# object that the segmentation split off, or the object itself when a piece was grasped).
+# instance with this share of its cells among them came up in the hand (the rest of an object
+# the segmentation cut in two, when one piece was grasped).
 LIFTED_DROP_M = 0.01
 LIFTED_SHARE = 0.5  # of the cells the hand does not hide
 HAND_ABOVE_M = 0.05
@@ -109,38 +109,31 @@ class LearnedPlacer(Placer):
         return b is not None and (grasp.x - b[0]) ** 2 + (grasp.y - b[1]) ** 2 < BUFFER_LOOP_RADIUS**2
 
     def _adopt_lifted(self, obs: Observation) -> None:
-        """Compare the table before and after the grasp: pieces of the held object that the
-        segmentation split off join its template, and an unpaired piece whose lift took a
-        paired one with it is that target (a screwdriver's handle cut off its shaft was binned)."""
+        """For an unpaired object, compare the table before and after the grasp: if a paired
+        instance came up with it, the segmentation had cut one object in two and the held
+        object is that target (a screwdriver's handle cut off its shaft went to the bin), and
+        both pieces make its template. Only then: the look costs a projection (~35 ms)."""
         self._lift_checked = True
         view, grasp = self._grasp
         ws = self.policy.workspace
         _, now = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, ws)
         # The hand holds the object over the grasp point now: cells it hides tell nothing.
         seen = now < view.height + HAND_ABOVE_M
-        others = self.masks.lifted_with(obs, self._obj, view.height - now > LIFTED_DROP_M, seen, LIFTED_SHARE)
-        if self._matched:  # only unpaired pieces join a paired object (a paired one is another object)
-            others = [j for j in others if self.masks.goal_region(obs, j, ws) is None]
-        if not others:
-            return
-        mask = view.mask.copy()
-        for j in others:
-            mask |= self.masks.view(obs, j, ws).mask
-        self._grasp = (TargetView(view.color, view.height, mask), grasp)
-        self.last_lifted = others
-        if self._matched:
-            return
-        for j in others:
+        lifted = self.masks.lifted_with(obs, self._obj, view.height - now > LIFTED_DROP_M, seen, LIFTED_SHARE)
+        self.last_lifted = lifted
+        for j in lifted:
             region = self.masks.goal_region(obs, j, ws)
             if region is not None:
                 self._region, self._matched, self._maybe = region, True, False
                 self._turn_prior = self.masks.goal_turn(obs, j)
+                mask = view.mask | self.masks.view(obs, j, ws).mask
+                self._grasp = (TargetView(view.color, view.height, mask), grasp)
                 return
 
     def plan(self, obs: Observation) -> Action:
         if self._grasp is None or obs.rgb is None:
             return Action("place_in_bin", info={"why": "no grasp view"})
-        if not self._lift_checked and self.use_matching:
+        if not self._lift_checked and self.use_matching and not self._matched:
             self._adopt_lifted(obs)
         view, grasp = self._grasp
         if not self._matched and not self._maybe:
