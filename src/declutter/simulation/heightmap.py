@@ -116,9 +116,12 @@ def project_heightmap(
     workspace: WorkspaceConfig,
     fill_holes: int = 3,
     labels: np.ndarray | None = None,
+    unseen_height: float = 0.0,
 ):
     """Colour (H, W, 3) uint8 and height above the table (H, W) float32 maps; with ``labels``
-    (per-pixel instance ids) also their label map, from the same single projection."""
+    (per-pixel instance ids) also their label map, from the same single projection. Cells no
+    camera point falls in (hidden, say by the arm) get ``unseen_height``: bare table by
+    default, NaN for a caller that must tell hidden from empty."""
     if depth.ndim != 2 or rgb.shape[:2] != depth.shape:
         raise ValueError(f"rgb {rgb.shape} and depth {depth.shape} do not form one RGB-D image")
     if labels is not None and labels.shape != depth.shape:
@@ -136,7 +139,7 @@ def project_heightmap(
         label_map[rows, cols] = labels.reshape(-1)[index]
         layers.append(label_map)
     _fill_from_highest_neighbour(height, layers, fill_holes)
-    height = np.clip(np.nan_to_num(height, nan=0.0), 0.0, None).astype(np.float32)
+    height = np.clip(np.nan_to_num(height, nan=unseen_height), 0.0, None).astype(np.float32)
     if labels is not None:
         return color, height, label_map
     return color, height

@@ -116,9 +116,10 @@ class LearnedPlacer(Placer):
         self._lift_checked = True
         view, grasp = self._grasp
         ws = self.policy.workspace
-        _, now = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, ws)
-        # The hand holds the object over the grasp point now: cells it hides tell nothing.
-        seen = now < view.height + HAND_ABOVE_M
+        _, now = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, ws, unseen_height=np.nan)
+        # The hand holds the object over the grasp point now, and the arm hides cells from the
+        # camera: neither tells anything (the arm hid a screwdriver 30 cm from the grasp).
+        seen = np.isfinite(now) & (now < view.height + HAND_ABOVE_M)
         lifted = self.masks.lifted_with(obs, self._obj, view.height - now > LIFTED_DROP_M, seen, LIFTED_SHARE)
         self.last_lifted = lifted
         for j in lifted:
