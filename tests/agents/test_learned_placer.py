@@ -64,6 +64,7 @@ def test_an_unpaired_piece_that_lifted_a_paired_one_goes_to_that_goal(monkeypatc
     after = scene.height.copy()
     after[(scene.current == 1) | (scene.current == 2)] = 0.0  # both came up with the hand
     after[100:110, 85:95] = 0.35  # the hand over the grasp point
+    after[scene.current == 3] = np.nan  # the arm hides 3 from the camera: not emptied, unseen
     monkeypatch.setattr(placer_module, "project_heightmap", lambda *a, **k: (scene.color, after))
     placer._adopt_lifted(obs)
     assert placer.last_lifted == [2] and placer._matched

@@ -33,6 +33,19 @@ def test_heightmap_of_a_known_box(world):
     assert height[r2, c2] == pytest.approx(0.0, abs=0.003)
 
 
+def test_cells_hidden_from_the_camera_read_as_table_or_as_unseen(world):
+    from declutter.simulation.heightmap import project_heightmap
+
+    world._box([0.03, 0.03, 0.15], [0.5, 0.0, 0.15], [1, 0, 0, 1])  # a 30 cm pillar casts a shadow
+    img = world.render()
+    args = (img.rgb, img.depth, img.intrinsics, img.extrinsics, world.cfg.workspace)
+    _, table = project_heightmap(*args)
+    _, unseen = project_heightmap(*args, unseen_height=np.nan)
+    hidden = np.isnan(unseen)
+    assert hidden.sum() > 500 and np.all(table[hidden] == 0.0)
+    assert np.array_equal(table[~hidden], unseen[~hidden])
+
+
 def test_label_map_puts_each_object_where_it_is(world):
     from declutter.simulation.heightmap import project_label_map
 
