@@ -54,3 +54,29 @@ def test_an_unpaired_object_may_be_a_target_while_a_goal_is_unfilled_and_it_is_n
     assert scene.may_be_target(1) and not scene.may_be_target(2)  # 2 is paired: a target anyway
     assert not PerceivedScene(lm, lm, {1: None}, set(), unfilled=[]).may_be_target(1)  # nothing left to fill
     assert not PerceivedScene(lm, lm, {1: None}, set(), unfilled=[6], endgame=True).may_be_target(1)
+
+
+def test_a_placed_instance_spilling_off_its_goal_gives_up_the_spill():
+    from declutter.graphs.perceived import SPILL_CELLS, split_spills
+
+    current = np.full((256, 256), -1, np.int32)
+    goal = np.full((256, 256), -1, np.int32)
+    goal[100:120, 100:130] = 4  # the brick's goal
+    goal[100:120, 160:180] = 5  # another goal nearby
+    current[100:120, 100:130] = 1  # the brick, placed...
+    current[100:120, 140:160] = 1  # ...merged with a cube beside it: 400 cells off the goal
+    current[100:120, 131:134] = 1
+    current[50:60, 50:60] = 2
+    out, match = split_spills(current, goal, {1: 4, 2: None}, done={1})
+    assert match[1] == 4 and match[3] is None and (out == 3).sum() >= SPILL_CELLS
+    assert (out == 1).sum() == 20 * 30 + 20 * 3 and (out == 2).sum() == 100  # the brick keeps its goal part
+    # A spill mostly on another goal is that goal's object: left alone. So is a small one.
+    lying_on = current.copy()
+    lying_on[100:120, 140:160] = -1
+    lying_on[100:120, 158:180] = 1
+    assert split_spills(lying_on, goal, {1: 4}, done={1})[1] == {1: 4}
+    small = current.copy()
+    small[100:120, 140:160] = -1
+    small[100:110, 134:140] = 1
+    assert split_spills(small, goal, {1: 4}, done={1})[1] == {1: 4}
+    assert split_spills(current, goal, {1: 4}, done=set())[1] == {1: 4}  # not placed: not looked at

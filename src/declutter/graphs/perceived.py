@@ -25,6 +25,8 @@ FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
+SPILL_CELLS = FRAGMENT_CELLS  # a placed instance spilling this far beyond its goal holds a neighbour
+SPILL_MARGIN = 3  # cells around a goal footprint that still count as on it
 
 
 def covers(mask: np.ndarray, goal: np.ndarray) -> bool:
@@ -114,6 +116,7 @@ def perceive(
         if cache is not None:
             cache.update(key=key, goal=goal)
     done = placed(current, goal, match, ws)
+    current, match = split_spills(current, goal, match, done)
     pieces = fragments(current, match)
     unfilled = unfilled_goals(current, goal, match)
     endgame = all(i in done for i, g in match.items() if g is not None)
@@ -143,6 +146,35 @@ def unfilled_goals(current: np.ndarray, goal: np.ndarray, match: dict[int, int |
         if g >= 0 and int(g) not in paired and (cells & (current >= 0)).sum() < UNFILLED_COVER * cells.sum():
             out.append(int(g))
     return out
+
+
+def split_spills(
+    current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], done: set[int]
+) -> tuple[np.ndarray, dict[int, int | None]]:
+    """A placed object's instance that spills beyond its goal footprint by a neighbour's worth
+    (``SPILL_CELLS``, its largest connected piece) holds a neighbour the segmenter merged with
+    it: the spill becomes an unpaired instance of its own. A cube beside the brick on its goal
+    was counted as that target, placed, and never binned (rot-sel). A spill lying mostly on
+    another goal is that goal's object and stays."""
+    out, match = current, dict(match)
+    next_id = int(current.max()) + 1
+    for i in sorted(done):
+        g = match.get(i)
+        spill = (current == i) & ~ndimage.binary_dilation(goal == g, iterations=SPILL_MARGIN)
+        if spill.sum() < SPILL_CELLS:
+            continue
+        pieces, n = ndimage.label(spill)
+        sizes = ndimage.sum(spill, pieces, range(1, n + 1))
+        piece = pieces == int(np.argmax(sizes)) + 1
+        others = (goal >= 0) & (goal != g)
+        if piece.sum() < SPILL_CELLS or (piece & others).sum() > 0.5 * piece.sum():
+            continue
+        if out is current:
+            out = current.copy()
+        out[piece] = next_id
+        match[next_id] = None
+        next_id += 1
+    return out, match
 
 
 def fragments(current: np.ndarray, match: dict[int, int | None]) -> set[int]:
