@@ -58,7 +58,8 @@ class MaskSource(ABC):
     def lifted_with(self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float) -> list:
         """Other objects of the grasp-time frame with at least ``share`` of their ``seen``
         cells in ``gone`` (heightmap cells emptied by the grasp): pieces of the object in the
-        hand that the segmentation split off. None where objects are bodies, not instances."""
+        hand that the segmentation split off. Empty where objects are bodies, not instances.
+        An instance with less than ``share``² of its cells in view is not judged."""
         return []
 
 
@@ -135,7 +136,7 @@ class SequencerInstanceMasks(MaskSource):
             cells = scene.current == i
             visible = int((cells & seen).sum())
             if i < 0 or i == obj or i in scene.done or visible < share * share * cells.sum():
-                continue  # mostly under the hand: cannot tell
+                continue  # mostly hidden (by the hand or the arm): cannot tell
             if (gone & cells & seen).sum() >= share * visible:
                 out.append(int(i))
         return out
