@@ -32,6 +32,16 @@ def _scene():
     return PerceivedScene(current, goal, match, done={4}, color=color, height=height, unfilled=[])
 
 
+def _placer(scene) -> LearnedPlacer:
+    """The shipped placer, its masks from a sequencer that perceived ``scene``."""
+    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=None)
+    placer = LearnedPlacer(
+        PlacePolicy.from_pretrained(placer_module.DEFAULT_WEIGHTS), SequencerInstanceMasks(sequencer)
+    )
+    placer.reset()
+    return placer
+
+
 def _obs():
     img = np.zeros((4, 4, 3), np.uint8)
     depth = np.ones((4, 4), np.float32)
@@ -53,11 +63,7 @@ def test_lifted_pieces_are_found_and_the_hand_hides_what_it_hides():
 
 def test_an_unpaired_piece_that_lifted_a_paired_one_goes_to_that_goal(monkeypatch):
     scene = _scene()
-    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=None)
-    placer = LearnedPlacer(
-        PlacePolicy.from_pretrained(placer_module.DEFAULT_WEIGHTS), SequencerInstanceMasks(sequencer)
-    )
-    placer.reset()
+    placer = _placer(scene)
     obs = _obs()
     placer.observe_grasp(obs, 1, Action("grasp", 0.45, -0.05, math.pi / 2))
     assert not placer._matched  # by itself, a non-target: it would go to the bin
@@ -75,11 +81,7 @@ def test_an_unpaired_piece_that_lifted_a_paired_one_goes_to_that_goal(monkeypatc
 
 def test_a_paired_object_is_not_looked_at_again():
     scene = _scene()
-    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=None)
-    placer = LearnedPlacer(
-        PlacePolicy.from_pretrained(placer_module.DEFAULT_WEIGHTS), SequencerInstanceMasks(sequencer)
-    )
-    placer.reset()
+    placer = _placer(scene)
     placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.0, 0.0))
 
     def second_look(obs):

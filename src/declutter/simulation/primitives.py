@@ -196,7 +196,7 @@ class Primitives:
                 continue
             self.robot.move_to([x + dx, y + dy, z], yaw, slow=True)
             if turn:
-                self.robot.move_to([x, y, z], yaw + turn, slow=True)
+                self.robot.move_to([x + dx, y + dy, z], yaw + turn, slow=True)
             self.robot.move_to([x + dx, y + dy, z + 0.04], yaw + turn, slow=True)
             if self.robot.finger_load() < RELEASE_LOAD_N:
                 return True

@@ -281,6 +281,11 @@ EXCLUDE_RADIUS = 3  # network cells around a failed grasp not to try again
 UNREACHABLE_RADIUS = 12  # network cells (4.8 cm) for one out of reach: the whole of a hand-sized object
 
 
+def _window(d: Decision, r: int) -> tuple[slice, slice]:
+    """The network cells within ``r`` of decision ``d``'s cell (rows, columns)."""
+    return slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
+
+
 class FailedGraspMemory:
     """Grasps that failed, so the greedy policy does not repeat them (what a robot that
     watches its own failures would do).
@@ -315,24 +320,23 @@ class FailedGraspMemory:
         self.pending = None
         if holding:
             return
-        cfg, r = self.cfg, EXCLUDE_RADIUS
+        cfg = self.cfg
         changed = int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS
-        rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
+        window = _window(d, EXCLUDE_RADIUS)
         if d.primitive == "push":  # by place only: a push that changed nothing (out of reach)
             if changed:
                 self.forget()
             else:
-                self._mask(None)[0, d.rotation, rows, cols] = True
+                self._mask(None)[(0, d.rotation, *window)] = True
             return
         if self.by_place:
             standing = pooled(height > CHANGED_HEIGHT, cfg.input_stride)
-            if not standing[max(d.row - 1, 0) : d.row + 2, max(d.col - 1, 0) : d.col + 2].any():
+            if not standing[_window(d, 1)].any():
                 self.forget()  # the object left with the hand: the grasp held
                 return
             obj, turns = None, (-1, 0, 1)
             if unreachable:
-                r = UNREACHABLE_RADIUS
-                rows, cols = slice(max(d.row - r, 0), d.row + r + 1), slice(max(d.col - r, 0), d.col + r + 1)
+                window = _window(d, UNREACHABLE_RADIUS)
             self.failed.append((d.x, d.y, d.yaw))
         elif changed:
             self.exclude.pop(obj, None)  # the scene moved: every grasp is worth a new look
@@ -342,7 +346,7 @@ class FailedGraspMemory:
         ex = self._mask(obj)
         for k in turns:
             for rot in (d.rotation + k, d.rotation + k + cfg.rotations // 2):
-                ex[1, rot % cfg.rotations, rows, cols] = True
+                ex[(1, rot % cfg.rotations, *window)] = True
 
     def forget(self) -> None:
         self.exclude.clear()
