@@ -20,6 +20,7 @@ HELD_GAP = 0.004  # finger gap (m) above which something is between the fingers
 PUSH_LENGTH = 0.10
 RELEASE_LOAD_N = 0.5  # finger contact force above which a released object still hangs on
 RELEASE_TWIST = 0.35  # rad of wrist turn, either way, that frees an object caught in the open fingers
+REST_PRESS = 0.004  # m below resting height the hand lowers a wedged object, to hold it on the surface
 CARRY_YAW_STEP = 0.03  # rad of wrist turn per waypoint while carrying (~2.4 rad/s)
 DEFAULT_GRASP_Z = 0.02  # grasp-target height when the caller names none
 PLACE_ABOVE_GRASP = 0.008  # an object is set down this much higher than it was grasped
@@ -121,7 +122,7 @@ class Primitives:
         self.robot.move_to([x, y, z + 0.03], yaw, slow=True)
         if self.robot.finger_gap() <= HELD_GAP:
             self.robot.open_gripper(steps=10)
-            self._lift_free(x, y, yaw, z + 0.01)
+            self._lift_free(x, y, yaw, z + 0.01, z)
             self.park()
             return self._result("grasp", False, "nothing_grasped", params, start)
         self.grasp_z = z
@@ -163,44 +164,60 @@ class Primitives:
         z = self.grasp_z + PLACE_ABOVE_GRASP + max(0.0, float(lift))
         if not reachable_from_above(self.robot, x, y, yaw, z):
             return self._result("place", False, "ik_failed", params, start)
-        ok, reason = self._set_down(x, y, yaw, z, open_steps=30)
+        ok, reason = self._set_down(x, y, yaw, z, self.grasp_z, open_steps=30)
         return self._result("place", ok, reason, params, start)
 
-    def _set_down(self, x: float, y: float, yaw: float, z: float, open_steps: int) -> tuple[bool, str]:
-        """Carry the held object over (x, y), lower it to ``z``, let go, lift free and park."""
+    def _set_down(self, x: float, y: float, yaw: float, z: float, rest_z: float, open_steps: int) -> tuple[bool, str]:
+        """Carry the held object over (x, y), lower it to ``z``, let go, lift free and park.
+
+        ``rest_z`` is the grasp-target height at which the object would sit on the surface below.
+        """
         # Carry gently: a tall object held near its top swings out under fast wrist turns.
         self.robot.move_to([x, y, SAFE_Z], yaw, slow=True, yaw_step=CARRY_YAW_STEP)
         self.robot.move_to([x, y, z], yaw, slow=True)
         dropped = not self.holding()
         self.robot.open_gripper(steps=open_steps)
         self.grasp_z = None
-        freed = self._lift_free(x, y, yaw, z)
+        freed = self._lift_free(x, y, yaw, z, rest_z)
         self.park()
         return not dropped and freed, "dropped" if dropped else "ok" if freed else "stuck"
 
-    def _lift_free(self, x: float, y: float, yaw: float, z: float) -> bool:
-        """Lift off the released object; if it comes up with a finger (hooked in a loop or a
-        hollow), set it down again and slide the open fingers a little each way, as a person
-        would, then turn the wrist a little each way (a can caught across the fingers came free
-        so; otherwise the hand carried it off to the parking pose)."""
+    def _lift_free(self, x: float, y: float, yaw: float, z: float, rest_z: float) -> bool:
+        """Lift off the released object; if it comes up with a finger, free it as a person would.
+
+        First in the air at ``z``: slide the open fingers a little each way (an object hooked
+        in a loop or a hollow), then turn the wrist a little each way (a can caught across the
+        fingers). An object wedged across the open fingers (the foam brick and the Rubik's cube
+        are 7.6-7.8 cm wide, the opening 8 cm) moves with the hand in the air, so the same moves
+        follow with it resting on the surface at ``rest_z``, which holds it while the fingers
+        turn or slide. Before the on-surface moves the hand carried such objects off to the
+        parking pose and dropped them at the next grasp, off the workspace.
+        """
         c, s = math.cos(yaw), math.sin(yaw)
-        moves = [
-            (0.0, 0.0, 0.0),
-            (0.012 * c, 0.012 * s, 0.0),
-            (-0.012 * c, -0.012 * s, 0.0),
-            (-0.012 * s, 0.012 * c, 0.0),
-        ]
-        moves += [(0.0, 0.0, RELEASE_TWIST), (0.0, 0.0, -RELEASE_TWIST)]
-        for dx, dy, turn in moves:
-            if not Panda.wrist_can_turn_to(yaw + turn):
-                continue
-            self.robot.move_to([x + dx, y + dy, z], yaw, slow=True)
-            if turn:
-                self.robot.move_to([x + dx, y + dy, z], yaw + turn, slow=True)
-            self.robot.move_to([x + dx, y + dy, z + 0.04], yaw + turn, slow=True)
-            if self.robot.finger_load() < RELEASE_LOAD_N:
-                return True
+        slide = [(0.012 * c, 0.012 * s, 0.0), (-0.012 * c, -0.012 * s, 0.0)]
+        twist = [(0.0, 0.0, RELEASE_TWIST), (0.0, 0.0, -RELEASE_TWIST)]
+        in_air = [(0.0, 0.0, 0.0), *slide, (-0.012 * s, 0.012 * c, 0.0), *twist]
+        on_surface = [(0.0, 0.0, 0.0), *twist, *slide, (0.0, 0.0, 2 * RELEASE_TWIST), (0.0, 0.0, -2 * RELEASE_TWIST)]
+        low = max(rest_z - REST_PRESS, FINGERTIP_BELOW_TARGET + 0.001)
+        for height, moves in ((z, in_air), (low, on_surface)):
+            for dx, dy, turn in moves:
+                if not Panda.wrist_can_turn_to(yaw + turn):
+                    continue
+                self.robot.move_to([x, y, height], yaw, slow=True)
+                self.robot.move_to([x + dx, y + dy, height], yaw + turn, slow=True)
+                self.robot.move_to([x + dx, y + dy, max(z, height) + 0.04], yaw + turn, slow=True)
+                if not self._caught():
+                    return True
         return False
+
+    def _caught(self, steps: int = 12) -> bool:
+        """Something still loads the open fingers, read over a few steps: a wedged object can
+        swing out of contact for a single step and be read as free."""
+        load = self.robot.finger_load()
+        for _ in range(steps):
+            self.robot.wait(1)
+            load = max(load, self.robot.finger_load())
+        return load >= RELEASE_LOAD_N
 
     def place_in_bin(self) -> PrimitiveResult:
         """Lower the held object into the tray, 4 cm over its floor, and let go at one of nine
@@ -219,7 +236,8 @@ class Primitives:
         y = b.center[1] + (j - 1) * b.inner_size[1] / 5
         z = min(SAFE_Z, b.wall_thickness + 0.04 + self.grasp_z)
         self.bin_drops += 1
-        ok, reason = self._set_down(x, y, self.robot.yaw_cmd, z, open_steps=40)
+        rest = b.wall_thickness + self.grasp_z
+        ok, reason = self._set_down(x, y, self.robot.yaw_cmd, z, rest, open_steps=40)
         return self._result("place_in_bin", ok, reason, {"x": x, "y": y}, start)
 
 

@@ -211,6 +211,11 @@ class Panda:
             self.p.removeConstraint(self._gear)
             self._gear = None
 
+    def wait(self, steps: int) -> None:
+        """Step the simulation with every joint target kept where it is."""
+        for _ in range(steps):
+            self._step()
+
     def finger_load(self) -> float:
         """Total contact force (N) on the fingers from other bodies: what finger torque sensing reads."""
         return float(

@@ -1,0 +1,57 @@
+"""How a place lets go: the order of the freeing moves, without physics (a recording robot)."""
+
+from types import SimpleNamespace
+
+import pytest
+
+from declutter.simulation import primitives as P
+from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
+
+
+class RecordingRobot:
+    def __init__(self):
+        self.moves = []
+
+    def move_to(self, pos, yaw, slow=False, **_):
+        self.moves.append((tuple(round(v, 4) for v in pos), round(yaw, 4)))
+        return True
+
+    def wait(self, steps):
+        pass
+
+    def finger_load(self):
+        return 0.0
+
+
+def _primitives(monkeypatch, caught_checks: int):
+    """Primitives whose fingers read loaded for the first ``caught_checks`` checks."""
+    robot = RecordingRobot()
+    prim = P.Primitives(SimpleNamespace(robot=robot))
+    answers = iter([True] * caught_checks)
+    monkeypatch.setattr(prim, "_caught", lambda: next(answers, False))
+    return prim, robot
+
+
+def test_a_free_object_is_left_at_the_first_lift(monkeypatch):
+    prim, robot = _primitives(monkeypatch, caught_checks=0)
+    assert prim._lift_free(0.5, 0.0, 0.3, z=0.05, rest_z=0.04)
+    assert [m[0][2] for m in robot.moves] == [0.05, 0.05, 0.09]
+
+
+def test_a_wedged_object_is_set_on_the_surface_before_the_fingers_turn(monkeypatch):
+    in_air = 6  # stay, two slides, a sideways slide, two wrist turns
+    prim, robot = _primitives(monkeypatch, caught_checks=in_air + 1)
+    assert prim._lift_free(0.5, 0.0, 0.3, z=0.05, rest_z=0.04)
+    heights = [m[0][2] for m in robot.moves]
+    assert set(heights[: 3 * in_air]) == {0.05, 0.09}  # in the air first
+    low = round(0.04 - P.REST_PRESS, 4)
+    assert heights[3 * in_air : 3 * in_air + 2] == [low, low]  # then resting on the surface
+    # The second on-surface move is the wrist turn, made while the surface holds the object.
+    (_, yaw_before), (_, yaw_turned) = robot.moves[3 * in_air + 3], robot.moves[3 * in_air + 4]
+    assert yaw_turned == pytest.approx(yaw_before + P.RELEASE_TWIST)
+
+
+def test_a_low_grasp_keeps_the_fingertips_off_the_table(monkeypatch):
+    prim, robot = _primitives(monkeypatch, caught_checks=100)
+    assert not prim._lift_free(0.5, 0.0, 0.3, z=0.02, rest_z=FINGERTIP_BELOW_TARGET)
+    assert min(m[0][2] for m in robot.moves) == pytest.approx(FINGERTIP_BELOW_TARGET + 0.001)
