@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import torch
 
 from declutter.agents.base import Observation
 from declutter.agents.graspers.heuristic import HeuristicGrasper
@@ -8,7 +9,7 @@ from declutter.agents.graspers.masks import MaskSource
 from declutter.agents.registry import describe_parts, make_grasper
 from declutter.evaluation.episode import execute
 from declutter.policies.push_grasp import PushGraspConfig, PushGraspNet
-from declutter.policies.push_grasp.policy import PushGraspPolicy
+from declutter.policies.push_grasp.policy import PUSH_REACH, PushGraspPolicy
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.primitives import Primitives
 
@@ -51,7 +52,9 @@ def test_heuristic_grasper_picks_a_lone_object_from_depth(world):
 def test_learned_grasper_acts_on_the_mask_and_does_not_repeat_a_failed_grasp(world):
     body = _one_object(world)
     masks = _SimulatorMask()
-    net = PushGraspNet(PushGraspConfig(trunk="tiny", width=8, head_width=8))
+    with torch.random.fork_rng():  # an untrained net, the same every run
+        torch.manual_seed(0)
+        net = PushGraspNet(PushGraspConfig(trunk="tiny", width=8, head_width=8))
     grasper = LearnedGrasper(PushGraspPolicy(net), masks)
     grasper.reset()
     obs = _observe(world, masks)
@@ -61,7 +64,9 @@ def test_learned_grasper_acts_on_the_mask_and_does_not_repeat_a_failed_grasp(wor
         second = grasper.plan(obs, body)
         assert (second.x, second.y, second.yaw) != (first.x, first.y, first.yaw)
     pos = world.pose(body)[0]
-    assert np.hypot(first.x - pos[0], first.y - pos[1]) < 0.15
+    # Grasps land on the box (half-diagonal 9.8 cm); pushes start within PUSH_REACH of it.
+    reach = 0.10 + (PUSH_REACH if first.primitive == "push" else 0.0)
+    assert np.hypot(first.x - pos[0], first.y - pos[1]) < reach
 
 
 def test_pixel_graspers_by_name_and_their_parts():

@@ -81,14 +81,16 @@ def keep_in_workspace(
     robot) removed, and the rest renumbered 0..n-1 in order of appearance."""
     pts, valid = world_points(depth, intrinsics, extrinsics)
     out = np.full(labels.shape, -1, dtype=np.int32)
+    seen = valid & (labels >= 0)
+    seen_labels, xs, ys = labels[seen], pts[..., 0][seen], pts[..., 1][seen]
     k = 0
     for i in np.unique(labels):
         if i < 0:
             continue
-        m = (labels == i) & valid
+        m = seen_labels == i
         if not m.any():
             continue
-        x, y = np.median(pts[m][:, 0]), np.median(pts[m][:, 1])
+        x, y = np.median(xs[m]), np.median(ys[m])
         if bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin:
             out[labels == i] = k
             k += 1

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -88,11 +89,22 @@ class Camera:
 
 def depth_to_points(depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray) -> np.ndarray:
     """Back-project a metric depth image to world points, (H, W, 3)."""
-    h, w = depth.shape
+    rays = _world_rays(
+        depth.shape, np.asarray(intrinsics, dtype=float).tobytes(), np.asarray(extrinsics, dtype=float).tobytes()
+    )
+    return depth[..., None] * rays + np.asarray(extrinsics, dtype=float)[:3, 3]
+
+
+@lru_cache(maxsize=4)
+def _world_rays(shape: tuple[int, int], intrinsics: bytes, extrinsics: bytes) -> np.ndarray:
+    """(H, W, 3) world direction of each pixel per metre of depth, kept per camera: a decision
+    back-projects the same camera's images several times."""
+    k = np.frombuffer(intrinsics).reshape(3, 3)
+    pose = np.frombuffer(extrinsics).reshape(4, 4)
+    h, w = shape
     # Pixel centres sit at half-integer coordinates, as in OpenGL rasterisation.
-    u, v = np.meshgrid(np.arange(w, dtype=np.float32) + 0.5, np.arange(h, dtype=np.float32) + 0.5)
-    z = depth
-    x = (u - intrinsics[0, 2]) * z / intrinsics[0, 0]
-    y = (v - intrinsics[1, 2]) * z / intrinsics[1, 1]
-    cam = np.stack([x, y, z], axis=-1)
-    return cam @ extrinsics[:3, :3].T + extrinsics[:3, 3]
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64) + 0.5, np.arange(h, dtype=np.float64) + 0.5)
+    cam = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones_like(u)], axis=-1)
+    rays = cam @ pose[:3, :3].T
+    rays.setflags(write=False)
+    return rays

@@ -85,27 +85,24 @@ def project_label_map(
 
 def _fill_from_highest_neighbour(height: np.ndarray, layers: list[np.ndarray], iterations: int) -> None:
     """Fill NaN cells of ``height`` (and the same cells of each layer) from the highest of their
-    eight neighbours, ``iterations`` times, in place."""
-    n_rows, n_cols = height.shape
+    eight neighbours (the first in row-major order on a tie), ``iterations`` times, in place.
+    Only the unseen cells are visited: they are a few percent of the grid."""
+    offsets = [(dr, dc) for dr in (0, 1, 2) for dc in (0, 1, 2)]
     for _ in range(iterations):
-        holes = np.isnan(height)
-        if not holes.any():
+        r, c = np.nonzero(np.isnan(height))
+        if not len(r):
             break
         padded = np.pad(height, 1, constant_values=np.nan)
-        padded_layers = [np.pad(x, ((1, 1), (1, 1)) + ((0, 0),) * (x.ndim - 2)) for x in layers]
-        best = np.full_like(height, -np.inf)
-        best_layers = [np.zeros_like(x) for x in layers]
-        for dr in (0, 1, 2):
-            for dc in (0, 1, 2):
-                cand = padded[dr : dr + n_rows, dc : dc + n_cols]
-                better = np.nan_to_num(cand, nan=-np.inf) > best
-                best = np.where(better, cand, best)
-                for bl, pl in zip(best_layers, padded_layers):
-                    bl[better] = pl[dr : dr + n_rows, dc : dc + n_cols][better]
-        fill = holes & np.isfinite(best)
-        height[fill] = best[fill]
-        for x, bl in zip(layers, best_layers):
-            x[fill] = bl[fill]
+        cand = np.nan_to_num(np.stack([padded[r + dr, c + dc] for dr, dc in offsets]), nan=-np.inf)
+        pick = cand.argmax(axis=0)
+        best = cand[pick, np.arange(len(r))]
+        fill = np.isfinite(best)
+        r, c, pick = r[fill], c[fill], pick[fill]
+        dr, dc = pick // 3, pick % 3
+        height[r, c] = best[fill]
+        for x in layers:
+            padded_x = np.pad(x, ((1, 1), (1, 1)) + ((0, 0),) * (x.ndim - 2))
+            x[r, c] = padded_x[r + dr, c + dc]
 
 
 def project_heightmap(
