@@ -176,3 +176,25 @@ def test_left_overs_pair_only_with_unfilled_goals_and_above_the_loose_threshold(
     assert matcher.pair_leftovers([2], [8]) == {}  # -0.9: too unlike
     assert matcher.pair_leftovers([1, 2], []) == {}
     assert matcher.pair_leftovers([1, 2], [7, 8]) == {2: 7, 1: 8}  # the best total, not greedy
+
+
+def test_an_object_split_off_a_merged_instance_is_scored_and_can_pair_with_its_goal(scene_data):
+    # A neighbour the segmenter merged with a placed object is cut out afterwards (the spill
+    # split): unscored, it could never pair with its own goal and went to the bin.
+    from declutter.agents.base import Observation
+    from declutter.perception.matching.crops import top_down
+    from declutter.perception.matching.matcher import LearnedMatcher
+
+    r = load_scene(scene_data / "scene_00000.npz")
+    goal = r.start_seg.astype(np.int32)  # the same view as current and goal
+    a, b = [int(i) for i in np.unique(goal) if i >= 0][:2]
+    merged = np.where(goal == b, a, goal)
+    obs = Observation(r.start_rgb, r.start_depth, r.start_rgb, r.start_depth, r.intrinsics, r.extrinsics, False)
+    matcher = LearnedMatcher()
+    matcher.match(obs, merged, goal)
+    new = int(goal.max()) + 1
+    cells = top_down(r.start_rgb, r.start_depth, goal, r.intrinsics, r.extrinsics).labels == b
+    labels = np.where(cells, new, matcher.last["current"].labels)
+    assert matcher.pair_leftovers([new], [b]) == {}
+    matcher.score_new_instances(labels, [new])
+    assert matcher.pair_leftovers([new], [b]) == {new: b}

@@ -116,7 +116,10 @@ def perceive(
         if cache is not None:
             cache.update(key=key, goal=goal)
     done = placed(current, goal, match, ws)
-    current, match = split_spills(current, goal, match, done)
+    current, spilled = split_spills(current, goal, match, done)
+    if spilled.keys() - match.keys():
+        matcher.score_new_instances(current, sorted(spilled.keys() - match.keys()))
+    match = spilled
     pieces = fragments(current, match)
     unfilled = unfilled_goals(current, goal, match)
     endgame = all(i in done for i, g in match.items() if g is not None)

@@ -48,6 +48,11 @@ class Matcher(ABC):
         once every paired object is placed). None by default: a matcher that is sure pairs all."""
         return {}
 
+    def score_new_instances(self, labels: np.ndarray, ids: list[int]) -> None:
+        """Score instances the caller cut out of the last :meth:`match`'s top-down labels
+        (``labels``, with the new ``ids``) against the goal, so that :meth:`pair_leftovers`
+        can pair them too. Nothing to do by default."""
+
 
 def instance_ids(segmentation: np.ndarray) -> list[int]:
     return [int(i) for i in np.unique(segmentation) if i >= 0]

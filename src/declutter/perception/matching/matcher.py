@@ -120,6 +120,33 @@ class LearnedMatcher(Matcher):
                 out[c_ids[k]] = g_ids[r]
                 room[g_ids[r]] -= area[c_ids[k]]
 
+    @torch.no_grad()
+    def score_new_instances(self, labels: np.ndarray, ids: list[int]) -> None:
+        """A spill split off a placed instance (``graphs.perceived.split_spills``) is an object
+        the segmenter merged with it, perhaps a target: without a score of its own it could not
+        pair with its goal at the end and went to the bin (rot, a plum beside the brick)."""
+        cur, goal_scene = self.last.get("current"), self.last.get("goal")
+        if cur is None or not ids or labels.shape != cur.labels.shape:
+            return
+        scene = TopDownScene(cur.colour, cur.height, labels)
+        c = self.model.config
+        crops = np.stack([object_crop(scene, i, c.crop_cells, c.crop_stride) for i in ids])
+        g_ids = self.last["goal_ids"]
+        similarity = self._goal[2][1] @ self.model(torch.from_numpy(crops)).numpy().T
+        if self.cfg.template_weight:
+            for r, g in enumerate(g_ids):
+                for k, i in enumerate(ids):
+                    _, score = estimate_rotation(
+                        scene, i, goal_scene, g, self.cfg.template_points, self.cfg.template_step_deg
+                    )
+                    similarity[r, k] += self.cfg.template_weight * score
+        self.last = {
+            **self.last,
+            "current": scene,
+            "similarity": np.concatenate([self.last["similarity"], similarity], axis=1),
+            "ids": list(self.last["ids"]) + list(ids),
+        }
+
     def pair_leftovers(self, leftovers: list[int], goals: list[int]) -> dict[int, int]:
         sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
         if sim is None or not leftovers or not goals:
