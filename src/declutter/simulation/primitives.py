@@ -191,8 +191,8 @@ class Primitives:
         are 7.6-7.8 cm wide, the opening 8 cm; a soup can lying down) moves with the hand in
         the air, so the same moves follow with it resting on the surface at ``rest_z``, which
         holds it while the fingers turn or slide (1.5 cm across the closing axis freed a lying
-        can wedged at 370 N; 1.2 cm did not). Before the on-surface moves the hand carried such objects off to the
-        parking pose and dropped them at the next grasp, off the workspace.
+        can wedged at 370 N; 1.2 cm did not). Before the on-surface moves the hand carried such
+        objects off to the parking pose and dropped them at the next grasp, off the workspace.
         """
         c, s = math.cos(yaw), math.sin(yaw)
         slide = [(0.012 * c, 0.012 * s, 0.0), (-0.012 * c, -0.012 * s, 0.0)]  # along the closing axis
