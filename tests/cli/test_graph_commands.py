@@ -35,3 +35,12 @@ def test_bench_ged_on_random_pairs(tmp_path, capsys):
 
     result = json.loads((tmp_path / "ged_benchmark.json").read_text())
     assert result["mismatches"] == [] and result["pairs_compared_with_networkx"] >= 1
+
+
+def test_bench_ged_times_every_pair_of_a_cluttered_scene(tmp_path, capsys):
+    args = ["bench-ged", "--random-pairs", "0", "--clutter-scenes", "1", "--out", str(tmp_path)]
+    assert main(args) == 0
+    import json
+
+    result = json.loads((tmp_path / "ged_benchmark.json").read_text())
+    assert result["clutter_pairs"] > 16 and result["clutter_max_vertices"] >= 17

@@ -240,6 +240,10 @@ def cmd_bench_ged(args) -> None:
         raise CliError(f"no pairs file at {pairs} (make one with `declutter train sequencer`)")
     out = _writable_dir(args.out)
     result = run_ged_benchmark(pairs, args.random_pairs, args.scene_pairs, args.nx_timeout, args.seed)
+    if args.clutter_scenes:
+        from declutter.evaluation.ged_benchmark import clutter_scene_times
+
+        result.update(clutter_scene_times(args.clutter_scenes, args.seed, args.objects))
     atomic_write(out / "ged_benchmark.json", dumps(result, indent=2) + "\n")
     print(dumps(result, indent=2))
 
@@ -334,6 +338,10 @@ def build_parser() -> argparse.ArgumentParser:
     bg.add_argument("--random-pairs", type=int, default=40)
     bg.add_argument("--scene-pairs", type=int, default=300)
     bg.add_argument("--nx-timeout", type=float, default=20.0)
+    bg.add_argument(
+        "--clutter-scenes", type=int, default=0, help="also time every decision pair of this many cluttered scenes"
+    )
+    bg.add_argument("--objects", default="test", help="objects of the cluttered scenes")
     bg.add_argument("--seed", type=int, default=0)
     bg.add_argument("--out", default="runs/ged")
     bg.set_defaults(fn=cmd_bench_ged)

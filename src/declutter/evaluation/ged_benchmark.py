@@ -41,6 +41,44 @@ def _networkx(l1, a1, l2, a2, timeout: float) -> tuple[float, float]:
     return float(d), time.perf_counter() - t
 
 
+CLUTTER_SETTINGS = ("rot-clutter-sel", "rot-swap-clutter-sel")
+
+
+def clutter_scene_times(scenes: int, seed: int = 0, objects: str = "test", progress=True) -> dict:
+    """Our solver on every decision pair of ``scenes`` cluttered scenes (16-20 objects: up to
+    21 vertices with the robot's), the two clutter settings in turn; every pair is timed."""
+    from declutter.graphs.scene_graph import GraphConfig
+    from declutter.simulation.heightmap import WorkspaceConfig
+    from declutter.simulation.objects import resolve_objects
+    from declutter.simulation.world import World
+    from declutter.training.graph_pairs import scene_graphs
+
+    world, pool = World(), resolve_objects(objects)
+    times, sizes = [], []
+    try:
+        for i in tqdm(range(scenes), desc="clutter scenes", unit="scene", disable=not progress):
+            setting = CLUTTER_SETTINGS[i % len(CLUTTER_SETTINGS)]
+            for _, _, g, goal in scene_graphs(world, pool, seed, i, GraphConfig(), WorkspaceConfig(), setting):
+                t = time.perf_counter()
+                graph_edit_distance(g.labels, g.adjacency, goal.labels, goal.adjacency)
+                times.append(time.perf_counter() - t)
+                sizes.append(max(len(g), len(goal)))
+    finally:
+        world.close()
+    big = [t for t, n in zip(times, sizes) if n == 21]
+    return {
+        "clutter_scenes": scenes,
+        "clutter_objects": objects,
+        "clutter_pairs": len(times),
+        "clutter_max_vertices": max(sizes) if sizes else 0,
+        "clutter_pairs_21_vertices": len(big),
+        "clutter_ms_median": 1000 * statistics.median(times) if times else math.nan,
+        "clutter_ms_max": 1000 * max(times) if times else math.nan,
+        "clutter_ms_max_21_vertices": 1000 * max(big) if big else math.nan,
+        "clutter_pairs_over_1s": sum(t > 1.0 for t in times),
+    }
+
+
 def run_ged_benchmark(
     pairs_path: Path | None, random_pairs: int, scene_pairs: int, nx_timeout: float, seed: int = 0, progress=True
 ) -> dict:

@@ -69,12 +69,23 @@ def _pair(g: SceneGraph, goal: SceneGraph, scene: int, state: int, removed: int 
 
 def scene_pairs(world, pool, seed: int, scene: int, graph_cfg: GraphConfig, ws: WorkspaceConfig) -> list[dict]:
     """All labelled pairs of one scene (empty if the scene was rejected)."""
+    return [
+        _pair(g, goal, scene, state, removed)
+        for state, removed, g, goal in scene_graphs(world, pool, seed, scene, graph_cfg, ws)
+    ]
+
+
+def scene_graphs(
+    world, pool, seed: int, scene: int, graph_cfg: GraphConfig, ws: WorkspaceConfig, setting: str | None = None
+) -> list[tuple[int, int | None, SceneGraph, SceneGraph]]:
+    """(state, removed object, current graph, goal graph) of every pair of one scene, unlabelled
+    (empty if the scene was rejected). ``setting``: by default the settings in turn."""
     from declutter.graphs.scene_sample import oracle_perceive
     from declutter.simulation.world import PhysicsBlowUp
     from declutter.tasks.scene import SceneRejected, SceneSampler
     from declutter.tasks.settings import get_setting
 
-    setting = get_setting(SCENE_SETTINGS[scene % len(SCENE_SETTINGS)])
+    setting = get_setting(setting or SCENE_SETTINGS[scene % len(SCENE_SETTINGS)])
     try:
         ep = SceneSampler(world, setting, pool).sample(seed, scene)
     except (SceneRejected, PhysicsBlowUp):
@@ -88,10 +99,10 @@ def scene_pairs(world, pool, seed: int, scene: int, graph_cfg: GraphConfig, ws: 
     for state in range(STATES_PER_SCENE):
         gone = [] if state == 0 else rng.choice(ids, size=int(rng.integers(1, max(2, len(ids) // 2))), replace=False)
         gone = [int(i) for i in gone]
-        out.append(_pair(builder.graph(gone), goal, scene, state, None))
+        out.append((state, None, builder.graph(gone), goal))
         for i in ids:
             if i not in gone:
-                out.append(_pair(builder.graph([*gone, i]), goal, scene, state, i))
+                out.append((state, i, builder.graph([*gone, i]), goal))
     return out
 
 
