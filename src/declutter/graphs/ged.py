@@ -80,17 +80,19 @@ class _Problem:
         their degree difference; unused vertices left over are inserted with their edges.
         """
         a1, a2 = self.a1, self.a2
-        step = self.relabel[u, free] + np.abs(a1[u, mapped][None, :] - a2[np.ix_(free, images)]).sum(1)
+        a1_rest = a1[rest]  # (r, n1)
+        a2_free = a2[free]  # (s, n2)
+        step = self.relabel[u, free] + np.abs(a1[u, mapped][None, :] - a2_free[:, images]).sum(1)
         r = len(rest)
-        to_m = a1[np.ix_(rest, mapped)]  # (r, k)
-        to_img = a2[np.ix_(free, images)]  # (s, k)
+        to_m = a1_rest[:, mapped]  # (r, k)
+        to_img = a2_free[:, images]  # (s, k)
         ham = to_m @ (1 - to_img).T + (1 - to_m) @ to_img.T  # (r, s) edges to mapped vertices
-        e_rest = a1[rest, u]  # (r,) edges from the remaining vertices to u
-        ff = a2[np.ix_(free, free)]  # (s, s)
-        d_rest = a1[np.ix_(rest, rest)].sum(1) / 2.0
+        e_rest = a1_rest[:, u]  # (r,) edges from the remaining vertices to u
+        ff = a2_free[:, free]  # (s, s)
+        d_rest = a1_rest[:, rest].sum(1) / 2.0
         d_free_all = ff.sum(1)
         ins_base = 1.0 + to_img.sum(1)
-        sub_base = self.relabel[np.ix_(rest, free)] + ham
+        sub_base = self.relabel[rest][:, free] + ham
         c = np.asarray(candidates, dtype=np.int64)
         k = np.arange(len(free) - 1)
         cols = k[None, :] + (k[None, :] >= c[:, None])  # (c, s-1): the unused vertices besides v
@@ -107,13 +109,12 @@ class _Problem:
             + np.abs(d_rest[None, :, None] - d_free[:, None, :])
         )
         reduced = sub - ins[:, None, :]
-        out = []
-        for n, j in enumerate(c.tolist()):
-            rows, picked = linear_sum_assignment(reduced[n])
-            assign = np.empty(r, dtype=np.int64)
-            assign[rows] = free[cols[n, picked]]
-            out.append((float(step[j]), float(total_ins[n] + reduced[n][rows, picked].sum()), assign))
-        return out
+        # r <= s - 1, so every row is assigned and the rows come back in order.
+        picked = np.stack([linear_sum_assignment(m)[1] for m in reduced])  # (c, r)
+        n_idx = np.arange(len(c))[:, None]
+        bounds = total_ins + reduced[n_idx, np.arange(r)[None, :], picked].sum(1)
+        assigns = free[cols[n_idx, picked]]
+        return [(float(step[j]), float(bounds[n]), assigns[n]) for n, j in enumerate(c.tolist())]
 
 
 def graph_edit_distance(labels1, adjacency1, labels2, adjacency2, max_nodes: int | None = None) -> GEDResult:
