@@ -190,9 +190,10 @@ class Primitives:
         fingers). An object wedged across the open fingers (the foam brick and the Rubik's cube
         are 7.6-7.8 cm wide, the opening 8 cm; a soup can lying down) moves with the hand in
         the air, so the same moves follow with it resting on the surface at ``rest_z``, which
-        holds it while the fingers turn or slide (1.5 cm across the closing axis freed a lying
-        can wedged at 370 N; 1.2 cm did not). Before the on-surface moves the hand carried such
-        objects off to the parking pose and dropped them at the next grasp, off the workspace.
+        holds it while the fingers turn or slide, twice over (a soup can lying down, wedged at
+        370 N, came free at the second round's slide across the closing axis, not the first's).
+        Before the on-surface moves the hand carried such objects off to the parking pose and
+        dropped them at the next grasp, off the workspace.
         """
         c, s = math.cos(yaw), math.sin(yaw)
         slide = [(0.012 * c, 0.012 * s, 0.0), (-0.012 * c, -0.012 * s, 0.0)]  # along the closing axis
@@ -202,7 +203,7 @@ class Primitives:
         wide_twist = [(0.0, 0.0, 2 * RELEASE_TWIST), (0.0, 0.0, -2 * RELEASE_TWIST)]
         on_surface = [(0.0, 0.0, 0.0), *twist, *slide, *across, *wide_twist]
         low = max(rest_z - REST_PRESS, FINGERTIP_BELOW_TARGET + 0.001)
-        for height, moves in ((z, in_air), (low, on_surface)):
+        for height, moves in ((z, in_air), (low, on_surface), (low, on_surface)):
             for dx, dy, turn in moves:
                 if not Panda.wrist_can_turn_to(yaw + turn):
                     continue
