@@ -96,3 +96,13 @@ def test_a_non_target_in_nobodys_way_waits_for_the_targets():
     # On the target's goal it goes, and the target waits for its goal to clear.
     blocking = _map((0.6, 0.2, 0.02, 1), (0.6, 0.0, 0.03, 2))
     assert _sequencer(ExactGEDScorer()).rank(PerceivedScene(blocking, goal, {1: 1, 2: None}, set())) == [2]
+
+
+def test_a_waiting_non_target_comes_after_a_swap_cycle():
+    # Targets 1 and 3 lie on each other's goals; non-target 2 lies on no goal and blocks
+    # nothing. The swap is resolved first (one of them to a buffer); 2 waits.
+    current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.15, 0.02, 3), (0.7, 0.2, 0.02, 2))
+    goal = _map((0.5, -0.15, 0.02, 1), (0.5, 0.15, 0.02, 3))
+    scene = PerceivedScene(current, goal, {1: 1, 3: 3, 2: None}, done=set())
+    ranked = _sequencer(ExactGEDScorer()).rank(scene)
+    assert sorted(ranked[:2]) == [1, 3] and ranked[2] == 2

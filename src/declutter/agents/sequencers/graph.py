@@ -126,10 +126,13 @@ class GraphSequencer(Sequencer):
         self.last = {"candidates": candidates, "score": np.asarray(score).tolist(), "goal_taken": taken}
         # A target whose goal is covered can only go to a buffer: it comes after the others, in
         # score order, and only if it covers another goal itself (a swap cycle); one that blocks
-        # nothing waits for its goal to clear, so no target is shuttled between buffers.
+        # nothing waits for its goal to clear, so no target is shuttled between buffers. A
+        # waiting non-target comes after even those: ranked before a swap cycle, it was the one
+        # object free to move, and went from buffer to buffer a few centimetres apart until the
+        # step budget ran out (rot-swap-sel, 8 of 24 failures).
         ranked = sorted(
             range(len(candidates)),
-            key=lambda k: (taken[k], later[k], -score[k], candidates[k] not in accessible, k),
+            key=lambda k: (later[k], taken[k], -score[k], candidates[k] not in accessible, k),
         )
         keep = [k for k in ranked if not taken[k] or scene.covers_a_goal(candidates[k])]
         return [candidates[k] for k in (keep or ranked)]
