@@ -193,3 +193,18 @@ def test_the_grasp_yaw_is_chosen_so_the_expected_turn_is_reachable():
             assert (wrist_yaw(y, float(turn_by)) is not None) == any(reachable)
     # 4.0 rad leaves a turn of +1.5 rad outside the window; half a turn round does not.
     assert wrist_yaw(4.0, 1.5) is None and WRIST_YAW_WINDOW[0] <= grasp_yaw_for_turn(4.0, 1.5) < 4.0
+
+
+def test_a_buffer_the_arm_could_not_reach_is_not_chosen_again():
+    # The nearest free spot was tried three times over (out of reach), then the target binned.
+    from declutter.policies.place.policy import AVOID_BUFFER_M
+
+    color, height, mask, goal_h = _block_scene()
+    policy = PlacePolicy(PlaceNet(TINY))
+    view, grasp, now = TargetView(color, height, mask), (0.5 - 0.256 + 0.14, -0.256 + 0.16), np.where(mask, 0.0, height)
+    first = policy.decide_buffer(view, grasp, 0.0, now, goal_h)
+    second = policy.decide_buffer(view, grasp, 0.0, now, goal_h, avoid=[(first.x, first.y)])
+    assert first.to == second.to == "buffer"
+    assert math.hypot(second.x - first.x, second.y - first.y) >= AVOID_BUFFER_M
+    everywhere = [(x, y) for x in np.arange(0.2, 0.8, 0.04) for y in np.arange(-0.3, 0.3, 0.04)]
+    assert policy.decide_buffer(view, grasp, 0.0, now, goal_h, avoid=everywhere).to == "bin"

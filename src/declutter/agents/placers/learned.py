@@ -71,6 +71,7 @@ class LearnedPlacer(Placer):
         self._obj, self._lift_checked = None, True
         self._tries = 0
         self._failed_turns: list[float] = []
+        self._failed_buffers: list[tuple[float, float]] = []
         self._last_buffer: tuple[float, float] | None = None
 
     def observe_grasp(self, obs: Observation, obj, action: Action) -> Action:
@@ -92,6 +93,7 @@ class LearnedPlacer(Placer):
         self._obj, self._lift_checked, self.last_lifted = obj, False, []
         self._tries = 0
         self._failed_turns: list[float] = []
+        self._failed_buffers: list[tuple[float, float]] = []
         return action
 
     def _goal_view(self, obs: Observation):
@@ -141,6 +143,8 @@ class LearnedPlacer(Placer):
             return Action("place_in_bin", info={"why": "matched to no goal object"})
         # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
         grasp_yaw = normalize_grasp_yaw(grasp.yaw)
+        if self._tries and obs.last_outcome == "ik_failed" and self.last.get("to") == "buffer":
+            self._failed_buffers.append((self.last["x"], self.last["y"]))  # the arm could not reach it
         self._tries += 1
         if self._tries > 3:  # three places could not be executed: give up on this object
             return Action("place_in_bin", info={"why": "place failed three times"})
@@ -150,8 +154,9 @@ class LearnedPlacer(Placer):
         now_height = np.where(view.mask, 0.0, view.height)
         # The template is centred on the object, as in training, wherever it was grasped.
         anchor = grasp_point(view.mask, self.policy.workspace) if view.mask.any() else None
+        avoid = self._failed_buffers
         if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
-            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor)
+            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid)
         else:
             d = self.policy.decide(
                 goal_color,
@@ -168,9 +173,12 @@ class LearnedPlacer(Placer):
                 anchor_xy=anchor,
                 turn_prior=self._turn_prior,
                 avoid_turns=self._failed_turns,
+                avoid_buffers=avoid,
             )
             if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
-                d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor)
+                d = self.policy.decide_buffer(
+                    view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid
+                )
             if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
                 self._failed_turns.append(d.turn)
         self.last = d.to_dict()

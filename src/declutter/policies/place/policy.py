@@ -37,6 +37,7 @@ GOAL_TAKEN_CELLS = 6  # network cells of the object on something standing: its g
 RELEASE_LIFTS = (0.0, 0.02, 0.04)  # m: release heights tried above the usual one
 REGION_MARGIN = 2  # network cells around the matched goal footprint the grasp point may land on
 BUFFER_MARGIN = 2  # cells kept free around a buffer placement
+AVOID_BUFFER_M = 0.05  # a buffer place the arm could not reach rules out the table this near it
 AVOID_TURN = math.radians(15)  # a failed turn rules out the turns this near it
 TURN_WINDOW = math.radians(45)  # turns further than this from the matcher's estimate are ruled out
 
@@ -145,6 +146,7 @@ class PlacePolicy:
         anchor_xy: tuple[float, float] | None = None,
         turn_prior: float | None = None,
         avoid_turns: tuple[float, ...] | list[float] = (),
+        avoid_buffers: tuple | list = (),
     ) -> PlaceDecision:
         """Where the object grasped at ``grasp_xy`` (seen then as ``grasp_*``) goes now;
         ``goal_region`` (heightmap-grid bool) is its matched goal object's footprint, if known.
@@ -161,7 +163,8 @@ class PlacePolicy:
         twice, half a turn apart, and the wrong peak sometimes wins; the matcher's template
         check, colour and height turned onto the goal instance, tells the ends apart.
         ``avoid_turns``: turns whose place just failed (the arm could not reach the pose) are
-        ruled out, with their neighbours, if any other turn is left."""
+        ruled out, with their neighbours, if any other turn is left; ``avoid_buffers``: (x, y)
+        of buffer places that failed so (see :meth:`decide_buffer`)."""
         cfg = self.cfg
         goal_feats, goal_occupied = self._goal(goal_color, goal_height)
         grasp_xy = np.asarray(grasp_xy, dtype=float)
@@ -198,7 +201,7 @@ class PlacePolicy:
             taken = overlap[r, i, j] >= GOAL_TAKEN_CELLS
         if taken and allow_buffer:
             return self._buffer(
-                footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, float(logits[r, i, j]), none
+                footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, float(logits[r, i, j]), none, avoid_buffers
             )
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
 
@@ -271,9 +274,18 @@ class PlacePolicy:
 
     @torch.no_grad()
     def decide_buffer(
-        self, view, grasp_xy, grasp_yaw: float, now_height: np.ndarray, goal_height: np.ndarray, anchor_xy=None
+        self,
+        view,
+        grasp_xy,
+        grasp_yaw: float,
+        now_height: np.ndarray,
+        goal_height: np.ndarray,
+        anchor_xy=None,
+        avoid: tuple | list = (),
     ):
-        """A buffer place for the object seen in ``view`` (colour, height, mask at grasp time)."""
+        """A buffer place for the object seen in ``view`` (colour, height, mask at grasp time),
+        at least ``AVOID_BUFFER_M`` from each (x, y) in ``avoid`` (buffer places the arm could
+        not reach: the nearest free spot was tried three times over, then the target binned)."""
         grasp_xy = np.asarray(grasp_xy, dtype=float)
         anchor = grasp_xy if anchor_xy is None else np.asarray(anchor_xy, dtype=float)
         row, col = self.cell(*anchor)
@@ -281,10 +293,12 @@ class PlacePolicy:
         footprint = self._footprints(current, row, col, torch.zeros(1))
         goal_occupied = pooled(goal_height > OCCUPIED_HEIGHT, self.cfg.input_stride)
         return self._buffer(
-            footprint, self._occupied(now_height), goal_occupied, grasp_xy, anchor, grasp_yaw, math.nan, math.nan
+            footprint, self._occupied(now_height), goal_occupied, grasp_xy, anchor, grasp_yaw, math.nan, math.nan, avoid
         )
 
-    def _buffer(self, footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, score, none) -> PlaceDecision:
+    def _buffer(
+        self, footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, score, none, avoid=()
+    ) -> PlaceDecision:
         """Unturned, on free table that is no object's goal, nearest to where it lies (the
         footprint is centred on ``anchor``; the grasp point keeps its offset from it)."""
         cfg = self.cfg
@@ -298,9 +312,15 @@ class PlacePolicy:
         total = float(footprint[0].sum())
         inside = correlate(torch.ones(1, cfg.grid, cfg.grid), footprint[:1, None])[0].numpy()
         free = (hits < 0.5) & (inside > total - 0.5)
-        if not free.any():
-            return PlaceDecision("bin", score=score, none_logit=none)
         cells = np.argwhere(free)
+        if len(avoid):  # where the grasp point would go from each free cell, against each failed one
+            step = self.workspace.pixel_size * cfg.input_stride
+            hand = self.workspace.bounds[:, 0] + (cells + 0.5) * step + grasp_xy - anchor
+            for ax, ay in avoid:
+                keep = np.hypot(hand[:, 0] - ax, hand[:, 1] - ay) >= AVOID_BUFFER_M
+                cells, hand = cells[keep], hand[keep]
+        if not len(cells):
+            return PlaceDecision("bin", score=score, none_logit=none)
         r0, c0 = self.cell(*anchor)
         i, j = cells[int(np.argmin((cells[:, 0] - r0) ** 2 + (cells[:, 1] - c0) ** 2))]
         x, y = np.asarray(cell_to_world(int(i), int(j), self.workspace, cfg.input_stride)) + grasp_xy - anchor
