@@ -222,9 +222,8 @@ def _move_gains(p: _Problem, m: np.ndarray, u: int) -> np.ndarray:
     inverse[m] = np.arange(p.n1)
     kept = s_u - s_u[pu]
     relabel = rl[u] - rl[u, pu]
-    w = inverse
-    has = w >= 0
-    ws = w[has]
+    has = inverse >= 0
+    ws = inverse[has]  # the vertex that has each used image
     if len(ws):
         s_w_pu = a1[ws] @ a2[pu, m]  # S[w, p_u]
         s_w_own = (a1[ws] * a2[m[ws]][:, m]).sum(1)  # S[w, m[w]]

@@ -117,8 +117,9 @@ def perceive(
             cache.update(key=key, goal=goal)
     done = placed(current, goal, match, ws)
     current, spilled = split_spills(current, goal, match, done)
-    if spilled.keys() - match.keys():
-        matcher.score_new_instances(current, sorted(spilled.keys() - match.keys()))
+    new = sorted(spilled.keys() - match.keys())
+    if new:
+        matcher.score_new_instances(current, new)
     match = spilled
     pieces = fragments(current, match)
     unfilled = unfilled_goals(current, goal, match)

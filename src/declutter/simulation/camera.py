@@ -89,10 +89,9 @@ class Camera:
 
 def depth_to_points(depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray) -> np.ndarray:
     """Back-project a metric depth image to world points, (H, W, 3)."""
-    rays = _world_rays(
-        depth.shape, np.asarray(intrinsics, dtype=float).tobytes(), np.asarray(extrinsics, dtype=float).tobytes()
-    )
-    return depth[..., None] * rays + np.asarray(extrinsics, dtype=float)[:3, 3]
+    pose = np.asarray(extrinsics, dtype=float)
+    rays = _world_rays(depth.shape, np.asarray(intrinsics, dtype=float).tobytes(), pose.tobytes())
+    return depth[..., None] * rays + pose[:3, 3]
 
 
 @lru_cache(maxsize=4)

@@ -100,9 +100,10 @@ def _fill_from_highest_neighbour(height: np.ndarray, layers: list[np.ndarray], i
         r, c, pick = r[fill], c[fill], pick[fill]
         dr, dc = pick // 3, pick % 3
         height[r, c] = best[fill]
+        # A finite pick is a seen cell inside the grid (the NaN border never wins), and this
+        # pass writes only unseen ones: the layers can be read in place.
         for x in layers:
-            padded_x = np.pad(x, ((1, 1), (1, 1)) + ((0, 0),) * (x.ndim - 2))
-            x[r, c] = padded_x[r + dr, c + dc]
+            x[r, c] = x[r + dr - 1, c + dc - 1]
 
 
 def project_heightmap(

@@ -59,9 +59,10 @@ class LearnedMatcher(Matcher):
         self._goal = (None, None, None)
 
     @torch.no_grad()
-    def describe(self, scene: TopDownScene) -> tuple[list[int], np.ndarray]:
+    def describe(self, scene: TopDownScene, ids: list[int] | None = None) -> tuple[list[int], np.ndarray]:
+        """MatchNet descriptors of ``ids`` (default: every instance of ``scene``)."""
         c = self.model.config
-        ids = scene.ids
+        ids = scene.ids if ids is None else ids
         if not ids:
             return ids, np.zeros((0, c.embedding), dtype=np.float32)
         crops = np.stack([object_crop(scene, i, c.crop_cells, c.crop_stride) for i in ids])
@@ -120,7 +121,6 @@ class LearnedMatcher(Matcher):
                 out[c_ids[k]] = g_ids[r]
                 room[g_ids[r]] -= area[c_ids[k]]
 
-    @torch.no_grad()
     def score_new_instances(self, labels: np.ndarray, ids: list[int]) -> None:
         """A spill split off a placed instance (``graphs.perceived.split_spills``) is an object
         the segmenter merged with it, perhaps a target: without a score of its own it could not
@@ -129,10 +129,8 @@ class LearnedMatcher(Matcher):
         if cur is None or not ids or labels.shape != cur.labels.shape:
             return
         scene = TopDownScene(cur.colour, cur.height, labels)
-        c = self.model.config
-        crops = np.stack([object_crop(scene, i, c.crop_cells, c.crop_stride) for i in ids])
         g_ids = self.last["goal_ids"]
-        similarity = self._goal[2][1] @ self.model(torch.from_numpy(crops)).numpy().T
+        similarity = self._goal[2][1] @ self.describe(scene, ids)[1].T
         if self.cfg.template_weight:
             for r, g in enumerate(g_ids):
                 for k, i in enumerate(ids):
