@@ -106,3 +106,18 @@ def test_a_waiting_non_target_comes_after_a_swap_cycle():
     scene = PerceivedScene(current, goal, {1: 1, 3: 3, 2: None}, done=set())
     ranked = _sequencer(ExactGEDScorer()).rank(scene)
     assert sorted(ranked[:2]) == [1, 3] and ranked[2] == 2
+
+
+def test_a_goal_settles_after_its_object_is_picked_up_near_it_twice():
+    from declutter.graphs.perceived import SETTLE_VISITS
+
+    seq = _sequencer(ExactGEDScorer())
+    seq._goal_visits = {}
+    goal = _map((0.6, 0.15, 0.03, 7))
+    near = PerceivedScene(_map((0.6, 0.19, 0.03, 1)), goal, {1: 7}, done=set())  # 4 cm off
+    far = PerceivedScene(_map((0.4, 0.0, 0.03, 1)), goal, {1: 7}, done=set())
+    seq._count_visit(far, seq.rank(far))
+    assert seq._goal_visits == {}  # picked up far from its goal: no visit
+    for _ in range(SETTLE_VISITS):
+        seq._count_visit(near, seq.rank(near))
+    assert seq._goal_visits == {7: SETTLE_VISITS}

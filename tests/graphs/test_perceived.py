@@ -80,3 +80,17 @@ def test_a_placed_instance_spilling_off_its_goal_gives_up_the_spill():
     small[100:110, 134:140] = 1
     assert split_spills(small, goal, {1: 4}, done={1})[1] == {1: 4}
     assert split_spills(current, goal, {1: 4}, done=set())[1] == {1: 4}  # not placed: not looked at
+
+
+def test_an_object_near_a_settled_goal_counts_as_placed():
+    from declutter.graphs.perceived import placed
+
+    goal = np.full((256, 256), -1, np.int32)
+    goal[100:130, 100:130] = 3  # a 6 cm cube's goal
+    current = np.full((256, 256), -1, np.int32)
+    current[100:130, 120:150] = 0  # put down 4 cm off it: too little overlap to be placed
+    assert placed(current, goal, {0: 3}, WS) == set()
+    assert placed(current, goal, {0: 3}, WS, settled=frozenset({3})) == {0}
+    current[:] = -1
+    current[100:130, 130:160] = 0  # 6 cm off: not near enough even when settled
+    assert placed(current, goal, {0: 3}, WS, settled=frozenset({3})) == set()

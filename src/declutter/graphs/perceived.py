@@ -27,6 +27,12 @@ BLOCKED_MIN = 15
 UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
 SPILL_CELLS = FRAGMENT_CELLS  # a placed instance spilling this far beyond its goal holds a neighbour
 SPILL_MARGIN = 3  # cells around a goal footprint that still count as on it
+# A goal whose object was picked up SETTLE_VISITS times from within SETTLE_RADIUS of it (and
+# so put down near it again) is settled: the object near it now counts as placed. A toppled
+# cube the matcher no longer recognises was put back 1-8 cm off its goal nine times running
+# until the step budget ran out (rot episode 39).
+SETTLE_RADIUS = 0.045  # m between footprint centres (an episode counts a target within 5 cm)
+SETTLE_VISITS = 2
 
 
 def covers(mask: np.ndarray, goal: np.ndarray) -> bool:
@@ -97,10 +103,16 @@ class PerceivedScene:
 
 
 def perceive(
-    obs: Observation, segmenter: Segmenter, matcher: Matcher, ws: WorkspaceConfig, cache: dict | None = None
+    obs: Observation,
+    segmenter: Segmenter,
+    matcher: Matcher,
+    ws: WorkspaceConfig,
+    cache: dict | None = None,
+    settled: frozenset[int] = frozenset(),
 ) -> PerceivedScene:
     """``cache`` (a dict the caller keeps for the episode) saves re-projecting the goal image,
-    which never changes, at every decision."""
+    which never changes, at every decision. ``settled``: goal ids whose object counts as
+    placed when near them (``SETTLE_RADIUS``)."""
     if obs.rgb is None or obs.depth is None:
         raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
     seg = segmenter.segment_current(obs)
@@ -115,7 +127,7 @@ def perceive(
         goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
         if cache is not None:
             cache.update(key=key, goal=goal)
-    done = placed(current, goal, match, ws)
+    done = placed(current, goal, match, ws, settled)
     current, spilled = split_spills(current, goal, match, done)
     new = sorted(spilled.keys() - match.keys())
     if new:
@@ -128,16 +140,39 @@ def perceive(
         extra = matcher.pair_leftovers([i for i, g in match.items() if g is None and i not in pieces], unfilled)
         if extra:
             match = {**match, **extra}
-            done = placed(current, goal, match, ws)
+            done = placed(current, goal, match, ws, settled)
             pieces = fragments(current, match)
             unfilled = unfilled_goals(current, goal, match)
     return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame)
 
 
-def placed(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], ws: WorkspaceConfig) -> set[int]:
-    """The paired current instances that sit at their goal (see ``at_goal``)."""
+def placed(
+    current: np.ndarray,
+    goal: np.ndarray,
+    match: dict[int, int | None],
+    ws: WorkspaceConfig,
+    settled: frozenset[int] = frozenset(),
+) -> set[int]:
+    """The paired current instances that sit at their goal (see ``at_goal``), or near a
+    ``settled`` one."""
     shared = {g for g in match.values() if g is not None and list(match.values()).count(g) > 1}
-    return {i for i, g in match.items() if g is not None and at_goal(current == i, goal == g, ws, shared=g in shared)}
+    return {
+        i
+        for i, g in match.items()
+        if g is not None
+        and (
+            at_goal(current == i, goal == g, ws, shared=g in shared)
+            or (g in settled and near_goal(current == i, goal == g, ws))
+        )
+    }
+
+
+def near_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, radius: float = SETTLE_RADIUS) -> bool:
+    """Whether the centres of a footprint and its goal footprint lie within ``radius``."""
+    if not footprint.any() or not goal.any():
+        return False
+    offset = np.argwhere(footprint).mean(axis=0) - np.argwhere(goal).mean(axis=0)
+    return float(np.hypot(*offset)) * ws.pixel_size <= radius
 
 
 def unfilled_goals(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None]) -> list[int]:

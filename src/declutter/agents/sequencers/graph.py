@@ -16,7 +16,7 @@ import numpy as np
 
 from declutter.agents.base import Observation, Sequencer
 from declutter.graphs.ged import graph_edit_distance
-from declutter.graphs.perceived import PerceivedScene, perceive
+from declutter.graphs.perceived import SETTLE_VISITS, PerceivedScene, near_goal, perceive
 from declutter.graphs.scene_graph import GraphConfig, SceneGraph
 from declutter.perception.base import Matcher, Segmenter
 from declutter.simulation.heightmap import WorkspaceConfig
@@ -81,17 +81,29 @@ class GraphSequencer(Sequencer):
         self.last_image_labels: np.ndarray | None = None  # the current image's segmentation, last decision
         self.last_scene: PerceivedScene | None = None  # what the last decision perceived (match included)
         self._perceive_cache: dict = {}
+        self._goal_visits: dict[int, int] = {}  # goal id -> pick-ups from near it (SETTLE_VISITS)
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
         self.matcher.reset(ground_truth)
         self.rng = np.random.default_rng(self.cfg.seed)  # every episode draws the same stream
         self._perceive_cache: dict = {}
+        self._goal_visits: dict[int, int] = {}
 
     def order(self, obs: Observation) -> list[int]:
-        scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache)
+        settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
+        scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache, settled)
         self.last_image_labels, self.last_scene = scene.image_labels, scene
-        return self.rank(scene)
+        ranked = self.rank(scene)
+        self._count_visit(scene, ranked)
+        return ranked
+
+    def _count_visit(self, scene: PerceivedScene, ranked: list[int]) -> None:
+        """The first-ranked object, if it lies near its goal, is about to be picked up from it
+        again (see ``SETTLE_VISITS``)."""
+        g = scene.match.get(ranked[0]) if ranked else None
+        if g is not None and near_goal(scene.current == ranked[0], scene.goal == g, self.cfg.workspace):
+            self._goal_visits[g] = self._goal_visits.get(g, 0) + 1
 
     def rank(self, scene: PerceivedScene) -> list[int]:
         builder = scene.current_builder(self.cfg.workspace, self.cfg.graph)
