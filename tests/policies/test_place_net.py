@@ -14,6 +14,13 @@ from declutter.training.place import rotation_target
 TINY = PlaceConfig(features=4, widths=(4, 8), crop=21, inference_rotations=8)
 
 
+def _tiny_net() -> PlaceNet:
+    """An untrained tiny net, the same every run (torch's global seed differs per process)."""
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        return PlaceNet(TINY)
+
+
 @pytest.mark.parametrize("centre", [(14, 24), (3, 3), (36, 37)])
 def test_correlation_peaks_where_the_template_was_cut(centre):
     g = torch.randn(3, 40, 40, generator=torch.Generator().manual_seed(0))
@@ -21,6 +28,18 @@ def test_correlation_peaks_where_the_template_was_cut(centre):
     t = torch.nn.functional.pad(g, (4, 4, 4, 4))[:, r : r + 9, c : c + 9][None]  # centred on (r, c)
     s = correlate(g, t)
     assert divmod(int(s[0].argmax()), 40) == (r, c)
+
+
+@pytest.mark.parametrize("window", [(10, 20, 5, 30), (0, 40, 0, 40), (0, 3, 35, 40), (39, 40, 0, 1)])
+def test_a_window_of_the_correlation_equals_that_part_of_the_full_one(window):
+    gen = torch.Generator().manual_seed(1)
+    g, t = torch.randn(3, 40, 40, generator=gen), torch.randn(5, 3, 9, 9, generator=gen)
+    r0, r1, c0, c1 = window
+    part = correlate(g, t, window)
+    assert part.shape == (5, r1 - r0, c1 - c0)
+    assert torch.allclose(part, correlate(g, t)[:, r0:r1, c0:c1], atol=1e-4)
+    with pytest.raises(ValueError, match="window"):
+        correlate(g, t, (0, 41, 0, 5))
 
 
 def test_turning_a_template_turns_its_content_counterclockwise():
@@ -61,7 +80,7 @@ def _block_scene():
 
 def test_policy_sends_to_the_bin_goal_or_buffer():
     color, height, mask, goal_h = _block_scene()
-    net = PlaceNet(TINY)
+    net = _tiny_net()
     policy = PlacePolicy(net)
     args = (color, goal_h, color, height, mask, (0.5 - 0.256 + 0.14, -0.256 + 0.16), math.pi / 2)
     now = np.where(mask, 0.0, height)
@@ -82,7 +101,7 @@ def test_policy_sends_to_the_bin_goal_or_buffer():
 
 def test_a_matched_goal_region_confines_the_place_and_overrides_the_none_logit():
     color, height, mask, goal_h = _block_scene()
-    net = PlaceNet(TINY)
+    net = _tiny_net()
     policy = PlacePolicy(net)
     with torch.no_grad():
         net.none_logit.fill_(1e9)  # PlaceNet alone would bin it
@@ -104,7 +123,7 @@ def test_the_hand_is_kept_off_a_tall_neighbour_of_the_goal():
     from declutter.simulation.gripper import gripper_hits
 
     color, height, mask, goal_h = _block_scene()
-    policy = PlacePolicy(PlaceNet(TINY))
+    policy = PlacePolicy(_tiny_net())
     grasp = (0.5 - 0.256 + 0.14, -0.256 + 0.16)
     now = np.where(mask, 0.0, height)
     tip = 0.01
@@ -129,7 +148,7 @@ def test_the_hand_is_kept_off_a_tall_neighbour_of_the_goal():
 
 
 def test_place_checkpoint_of_another_architecture_is_refused(tmp_path):
-    PlaceNet(TINY).save_pretrained(tmp_path / "m")
+    _tiny_net().save_pretrained(tmp_path / "m")
     import json
 
     meta = json.loads((tmp_path / "m" / "config.json").read_text())
@@ -147,7 +166,7 @@ def test_an_anchored_template_moves_the_grasp_point_rigidly_with_the_object():
     from declutter.policies.place.policy import carry, grasp_point
 
     color, height, mask, goal_h = _block_scene()
-    policy = PlacePolicy(PlaceNet(TINY))
+    policy = PlacePolicy(_tiny_net())
     ws = policy.workspace
     anchor = grasp_point(mask, ws)
     grasp = anchor + np.array([0.0, 0.03])
@@ -166,7 +185,7 @@ def test_an_anchored_template_moves_the_grasp_point_rigidly_with_the_object():
 
 def test_the_turn_stays_near_the_matchers_estimate_and_avoids_a_failed_one():
     color, height, mask, goal_h = _block_scene()
-    policy = PlacePolicy(PlaceNet(TINY))  # 8 rotations: 45 degree steps
+    policy = PlacePolicy(_tiny_net())  # 8 rotations: 45 degree steps
     grasp = (0.5 - 0.256 + 0.14, -0.256 + 0.16)
     now = np.where(mask, 0.0, height)
     for prior in (math.pi / 2, math.pi, -math.pi / 2):
@@ -200,7 +219,7 @@ def test_a_buffer_the_arm_could_not_reach_is_not_chosen_again():
     from declutter.policies.place.policy import AVOID_BUFFER_M
 
     color, height, mask, goal_h = _block_scene()
-    policy = PlacePolicy(PlaceNet(TINY))
+    policy = PlacePolicy(_tiny_net())
     view, grasp, now = TargetView(color, height, mask), (0.5 - 0.256 + 0.14, -0.256 + 0.16), np.where(mask, 0.0, height)
     first = policy.decide_buffer(view, grasp, 0.0, now, goal_h)
     second = policy.decide_buffer(view, grasp, 0.0, now, goal_h, avoid=[(first.x, first.y)])

@@ -135,7 +135,9 @@ class SequencerInstanceMasks(MaskSource):
         for i in np.unique(scene.current):
             cells = scene.current == i
             visible = int((cells & seen).sum())
-            if i < 0 or i == obj or i in scene.done or visible < share * share * cells.sum():
+            # A placed one counts too: the segmenter cut a tennis ball 3 cm off its goal in two,
+            # the piece off the goal went unpaired, and binning it binned the ball (rot-swap-sel).
+            if i < 0 or i == obj or visible < share * share * cells.sum():
                 continue  # mostly hidden (by the hand or the arm): cannot tell
             if (gone & cells & seen).sum() >= share * visible:
                 out.append(int(i))

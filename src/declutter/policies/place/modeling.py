@@ -54,20 +54,52 @@ def turn(maps: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
     return F.grid_sample(maps.expand(len(angles), -1, -1, -1), grid, mode="bilinear", align_corners=False)
 
 
-def correlate(goal: torch.Tensor, templates: torch.Tensor) -> torch.Tensor:
+def _centred(templates: torch.Tensor, rows: int, cols: int) -> torch.Tensor:
+    """Templates (..., h, h) zero-padded to (..., rows, cols) with their centre cell at index
+    (0, 0): the four quadrants go to the corners (a circular shift, without the copies that
+    padding and then rolling would make)."""
+    h = templates.shape[-1]
+    a, b = h // 2, h - h // 2
+    t = templates.new_zeros(templates.shape[:-2] + (rows, cols))
+    t[..., :b, :b] = templates[..., a:, a:]
+    t[..., :b, cols - a :] = templates[..., a:, :a]
+    t[..., rows - a :, :b] = templates[..., :a, a:]
+    t[..., rows - a :, cols - a :] = templates[..., :a, :a]
+    return t
+
+
+def correlate(goal: torch.Tensor, templates: torch.Tensor, window: tuple[int, int, int, int] | None = None):
     """score[r, i, j] = sum_{c, u, v} goal[c, i + u, j + v] * templates[r, c, u, v], with (u, v)
-    relative to the template centre; goal (C, G, G), templates (R, C, h, h) -> (R, G, G)."""
+    relative to the template centre; goal (C, G, G), templates (R, C, h, h) -> (R, G, G).
+
+    ``window`` (r0, r1, c0, c1): only the cells i in [r0, r1), j in [c0, c1), (R, r1 - r0,
+    c1 - c0), from an FFT of just the goal cells they reach (a place inside a small goal
+    footprint needs a quarter of the full grid's transform, or less)."""
     g, h = goal.shape[-1], templates.shape[-1]
-    # Zero padding of h / 2 keeps the circular correlation from wrapping onto valid cells;
-    # rounded up to a multiple of 32 for a fast FFT size.
-    size = -(-(g + h // 2) // 32) * 32
-    fg = torch.fft.rfft2(goal, s=(size, size))
-    # Put the template centre at index (0, 0), so the output needs no shift.
-    t = F.pad(templates, (0, size - h, 0, size - h))
-    t = torch.roll(t, shifts=(-(h // 2), -(h // 2)), dims=(-2, -1))
-    ft = torch.fft.rfft2(t)
-    out = torch.fft.irfft2((fg[None] * ft.conj()).sum(dim=1), s=(size, size))
-    return out[:, :g, :g]
+    if window is None:
+        # Zero padding of h / 2 keeps the circular correlation from wrapping onto valid cells;
+        # rounded up to a multiple of 32 for a fast FFT size.
+        size = -(-(g + h // 2) // 32) * 32
+        fg = torch.fft.rfft2(goal, s=(size, size))
+        ft = torch.fft.rfft2(_centred(templates, size, size))
+        return torch.fft.irfft2((fg[None] * ft.conj()).sum(dim=1), s=(size, size))[:, :g, :g]
+    r0, r1, c0, c1 = window
+    if not (0 <= r0 < r1 <= g and 0 <= c0 < c1 <= g):
+        raise ValueError(f"window {window} is not inside the {g} x {g} grid")
+    a = h // 2
+    # The goal cells the window's templates reach, zero outside the grid: the crop starts a
+    # template half above the window, so output cell (r0, c0) is index (a, a) of the result.
+    n_r, n_c = r1 - r0 + h - 1, c1 - c0 + h - 1
+    crop = goal.new_zeros(goal.shape[:-2] + (n_r, n_c))
+    lo_r, lo_c = r0 - a, c0 - a
+    sr, sc = max(lo_r, 0), max(lo_c, 0)
+    er, ec = min(lo_r + n_r, g), min(lo_c + n_c, g)
+    crop[..., sr - lo_r : er - lo_r, sc - lo_c : ec - lo_c] = goal[..., sr:er, sc:ec]
+    size_r, size_c = -(-n_r // 16) * 16, -(-n_c // 16) * 16  # no wrap onto the window: >= n
+    fg = torch.fft.rfft2(crop, s=(size_r, size_c))
+    ft = torch.fft.rfft2(_centred(templates, size_r, size_c))
+    out = torch.fft.irfft2((fg[None] * ft.conj()).sum(dim=1), s=(size_r, size_c))
+    return out[:, a : a + r1 - r0, a : a + c1 - c0]
 
 
 class PlaceNet(Pretrained, nn.Module):
@@ -94,9 +126,16 @@ class PlaceNet(Pretrained, nn.Module):
         feats = F.pad(feats, (h, h, h, h))
         return feats[:, row : row + n, col : col + n]
 
-    def scores(self, goal_feats: torch.Tensor, template: torch.Tensor, angles: torch.Tensor) -> torch.Tensor:
-        """Match logits (R, G, G) of the template turned by each angle."""
-        return correlate(goal_feats, turn(template, angles)) * self.scale
+    def scores(
+        self,
+        goal_feats: torch.Tensor,
+        template: torch.Tensor,
+        angles: torch.Tensor,
+        window: tuple[int, int, int, int] | None = None,
+    ) -> torch.Tensor:
+        """Match logits (R, G, G) of the template turned by each angle (only the ``window``'s
+        cells, see ``correlate``)."""
+        return correlate(goal_feats, turn(template, angles), window) * self.scale
 
     def forward(self, goal: torch.Tensor, current: torch.Tensor, row: int, col: int, angles: torch.Tensor):
         """(R, G, G) logits and the none logit, for one object."""

@@ -36,6 +36,7 @@ OCCUPIED_HEIGHT = 0.01  # m
 GOAL_TAKEN_CELLS = 6  # network cells of the object on something standing: its goal is taken
 RELEASE_LIFTS = (0.0, 0.02, 0.04)  # m: release heights tried above the usual one
 REGION_MARGIN = 2  # network cells around the matched goal footprint the grasp point may land on
+NEAR_CELLS = 2  # network cells around the best match that the gripper clearance search tries
 BUFFER_MARGIN = 2  # cells kept free around a buffer placement
 AVOID_BUFFER_M = 0.05  # a buffer place the arm could not reach rules out the table this near it
 AVOID_TURN = math.radians(15)  # a failed turn rules out the turns this near it
@@ -77,6 +78,19 @@ def grasp_point(mask: np.ndarray, ws: WorkspaceConfig, offset=(0.0, 0.0)) -> np.
 def turn_distance(angles: np.ndarray, turn: float) -> np.ndarray:
     """How far (rad, in [0, pi]) each of ``angles`` is from ``turn``, the short way round."""
     return np.abs((angles - turn + math.pi) % (2 * math.pi) - math.pi)
+
+
+def bounding_box(cells: np.ndarray, margin: int = 0, side: int | None = None) -> tuple[int, int, int, int]:
+    """(r0, r1, c0, c1), half-open, of a non-empty bool grid's true cells, ``margin`` cells
+    wider on each side, inside a ``side`` x ``side`` grid."""
+    rows, cols = np.flatnonzero(cells.any(axis=1)), np.flatnonzero(cells.any(axis=0))
+    n = cells.shape[0] if side is None else side
+    return (
+        max(int(rows[0]) - margin, 0),
+        min(int(rows[-1]) + 1 + margin, n),
+        max(int(cols[0]) - margin, 0),
+        min(int(cols[-1]) + 1 + margin, n),
+    )
 
 
 def goal_input(color: np.ndarray, height: np.ndarray, cfg: PlaceConfig) -> torch.Tensor:
@@ -173,16 +187,20 @@ class PlacePolicy:
         current = current_input(grasp_color, grasp_height, grasp_mask, cfg)
         template = self.net.template(current, row, col)
         angles = torch.tensor(cfg.angles(cfg.inference_rotations), dtype=torch.float32)
-        logits = self.net.scores(goal_feats, template, angles).numpy()
+        region = None if goal_region is None else self.region_cells(goal_region)
+        # Only places on the goal footprint count: score just its bounding box (see correlate),
+        # with the cells around it that the search near the best match looks at.
+        window = None if region is None else bounding_box(region, NEAR_CELLS, cfg.grid)
+        logits = self._full(self.net.scores(goal_feats, template, angles, window).numpy(), window, -np.inf)
         none = float(self.net.none_logit)
-        if goal_region is not None:
-            logits = self.within_region(logits, goal_region)
-        elif logits.max() < none:
+        if region is not None:
+            logits = np.where(region[None], logits, -np.inf)
+        elif goal_region is None and logits.max() < none:
             return PlaceDecision("bin", score=float(logits.max()), none_logit=none)
         # The object's own cells, turned like the template, against what stands there now.
         footprint = self._footprints(current, row, col, angles)
         now = self._occupied(now_height)
-        overlap = correlate(now[None], footprint[:, None]).numpy()
+        overlap = self._full(correlate(now[None], footprint[:, None], window).numpy(), window, 0.0)
         yaws = [wrist_yaw(grasp_yaw, float(a)) for a in angles]
         feasible = np.array([y is not None for y in yaws])
         if turn_prior is not None:
@@ -225,7 +243,7 @@ class PlacePolicy:
         )
 
     def _near_best(self, score, r, i, j, yaws, now_height, fingertip_z, hand_at) -> tuple[int, int, int, float]:
-        """(rotation, row, col, lift): the best-scoring pose within 2 cells and one rotation step
+        """(rotation, row, col, lift): the best-scoring pose within ``NEAR_CELLS`` and one rotation step
         of the match whose open gripper, lowered to ``fingertip_z``, touches nothing standing now;
         failing that, the same a little higher up (``RELEASE_LIFTS``: the object drops a few cm);
         failing that, or with no height given, the best pose. The hand setting a target down
@@ -235,8 +253,8 @@ class PlacePolicy:
         for rr in {r, (r - 1) % n, (r + 1) % n}:
             if yaws[rr] is None:
                 continue
-            for ii in range(max(i - 2, 0), min(i + 3, score.shape[1])):
-                for jj in range(max(j - 2, 0), min(j + 3, score.shape[2])):
+            for ii in range(max(i - NEAR_CELLS, 0), min(i + NEAR_CELLS + 1, score.shape[1])):
+                for jj in range(max(j - NEAR_CELLS, 0), min(j + NEAR_CELLS + 1, score.shape[2])):
                     if np.isfinite(score[rr, ii, jj]) or rr == r:
                         options.append((float(score[rr, ii, jj]), rr, ii, jj))
         options.sort(key=lambda o: -o[0])
@@ -253,15 +271,29 @@ class PlacePolicy:
     def within_region(self, logits: np.ndarray, goal_region: np.ndarray) -> np.ndarray:
         """Logits of places whose grasp cell lands on (or next to) the goal footprint; all of
         them if the footprint is empty on the network grid."""
+        region = self.region_cells(goal_region)
+        return logits if region is None else np.where(region[None], logits, -np.inf)
+
+    def region_cells(self, goal_region: np.ndarray) -> np.ndarray | None:
+        """Network cells (bool) on or within ``REGION_MARGIN`` of the goal footprint; None if
+        the footprint is empty on the network grid."""
         side = self.cfg.grid * self.cfg.input_stride
         if goal_region.shape != (side, side):
             raise ValueError(f"goal region must be a ({side}, {side}) heightmap mask, got {goal_region.shape}")
         region = torch.from_numpy(pooled(goal_region, self.cfg.input_stride).astype(np.float32))
         if not region.any():
-            return logits
+            return None
         k = 2 * REGION_MARGIN + 1
-        region = torch.nn.functional.max_pool2d(region[None, None], k, 1, REGION_MARGIN)[0, 0].numpy() > 0.5
-        return np.where(region[None], logits, -np.inf)
+        return torch.nn.functional.max_pool2d(region[None, None], k, 1, REGION_MARGIN)[0, 0].numpy() > 0.5
+
+    def _full(self, maps: np.ndarray, window: tuple[int, int, int, int] | None, fill: float) -> np.ndarray:
+        """(R, G, G) maps from a window's (see ``correlate``), ``fill`` outside it."""
+        if window is None:
+            return maps
+        r0, r1, c0, c1 = window
+        out = np.full((len(maps), self.cfg.grid, self.cfg.grid), fill, dtype=maps.dtype)
+        out[:, r0:r1, c0:c1] = maps
+        return out
 
     def _footprints(self, current: torch.Tensor, row: int, col: int, angles: torch.Tensor) -> torch.Tensor:
         """(R, crop, crop) 0/1: the grasped object's cells around the grasp, turned by each angle."""
