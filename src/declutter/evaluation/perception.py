@@ -109,6 +109,7 @@ def eval_perception(
     matcher = LearnedMatcher(matcher_weights)
     acc = {s: {"scores": [], "seg_s": [], "match_s": [], "m": []} for s in segmenters}
     world = World()
+    warm: set[str] = set()
     try:
         sampler = SceneSampler(world, setting, resolve_objects(objects))
         for index in tqdm(range(scenes), desc=f"eval-perception {setting.name}", disable=not progress):
@@ -126,6 +127,11 @@ def eval_perception(
             goal_yaw = [ep.goal_poses[b].yaw if b in ep.goal_poses else math.nan for b in ep.bodies]
             for name, seg in parts.items():
                 a = acc[name]
+                if name not in warm:  # the first calls set up torch's kernels: not timed
+                    warm.add(name)
+                    warm_c = true_c if seg is None else seg.segment(start.rgb, d_c, start.intrinsics, start.extrinsics)
+                    matcher.reset()
+                    matcher.match(obs, warm_c, true_g)
                 t0 = time.perf_counter()
                 if seg is None:
                     pred_c, pred_g = true_c, true_g
@@ -184,9 +190,12 @@ def eval_perception(
                 "mean": float(np.mean([e for e, _ in rot])) if rot else math.nan,
                 "objects": len(rot),
             },
+            # Means over the scenes, after one untimed warm-up call of each part.
             "ms_segmentation_per_image": seg_ms,
             "ms_matching_per_pair": match_ms,
             "ms_per_image": seg_ms + match_ms,
+            "ms_segmentation_per_image_median": 1000 * float(np.median(a["seg_s"])) if a["seg_s"] else 0.0,
+            "ms_matching_per_pair_median": 1000 * float(np.median(a["match_s"])),
         }
         results[name] = r
         out.mkdir(parents=True, exist_ok=True)
