@@ -38,6 +38,7 @@ def test_report_rebuilds_table_and_plots_from_json(tmp_path, capsys):
     assert "| rot | oracle | 4 | 75.0 (96.7)" in table
     assert "| rot-clutter-sel | oracle | 2 | 50.0 (85.7)" in table
     assert table.index("| rot |") < table.index("| rot-clutter-sel |")
+    assert "| rot | 4 | 1 | 1 | 0 | 0 |" in (tmp_path / "failures.md").read_text()  # one out of steps
     for png in ("completion.png", "clutter.png", "steps.png"):
         assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
     assert not list(tmp_path.glob(".*tmp*"))  # nothing half-written left behind

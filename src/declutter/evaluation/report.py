@@ -1,4 +1,5 @@
-"""``declutter report DIR``: Table 2 and plots regenerated from the JSON an evaluation wrote.
+"""``declutter report DIR``: Table 2, a failure census and plots regenerated from the JSON an
+evaluation wrote.
 
 ``DIR`` holds one folder per setting, each with ``summary.json`` and ``episodes.jsonl`` (the
 layout ``declutter eval --all-settings`` writes). Nothing is re-run: the figures come from the
@@ -11,6 +12,7 @@ import json
 import math
 from pathlib import Path
 
+from declutter.evaluation.failures import census, census_markdown
 from declutter.evaluation.runner import PAPER_TABLE2, atomic_write, read_episodes, table2_markdown
 from declutter.tasks.settings import SETTINGS
 
@@ -114,11 +116,13 @@ def write_report(root: Path) -> dict[str, Path]:
     results = load_results(root)
     paths = {
         "table": root / "table2.md",
+        "failures": root / "failures.md",
         "completion": root / "completion.png",
         "clutter": root / "clutter.png",
         "steps": root / "steps.png",
     }
     atomic_write(paths["table"], table2_markdown([s for s, _ in results]))
+    atomic_write(paths["failures"], census_markdown([(s["setting"], census(eps)) for s, eps in results]))
     for key, plot in (("completion", _plot_completion), ("clutter", _plot_clutter), ("steps", _plot_steps)):
         tmp = paths[key].with_name(f".{paths[key].name}.tmp.png")
         plot(results, tmp)
