@@ -149,3 +149,9 @@ def test_an_object_dropped_in_transport_is_grasped_again(world):
     assert dropped, f"the can was never grasped: {actions}"
     after = actions[[i for i, (p, _) in enumerate(actions) if p == "grasp"][0] + 1 :]
     assert after and after[0][0] in ("grasp", "push") and not after[0][1]  # no place from an empty hand
+
+
+def test_the_no_graph_baseline_sequencer_is_not_reported_as_ground_truth():
+    parts = describe_parts("learned", sequencer="none", segmenter="geometric", grasper="heuristic")
+    assert parts["sequencer"] == "none" and parts["ground_truth"] == []
+    assert describe_parts("oracle")["ground_truth"] == ["grasper", "matcher", "placer", "segmenter", "sequencer"]

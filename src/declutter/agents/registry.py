@@ -152,7 +152,9 @@ def describe_parts(
     parts = {"segmenter": seg, "matcher": match, "sequencer": seq, "grasper": grasp, "placer": place}
     if grasp != "oracle" or place != "oracle":  # a pixel part's object mask: the simulator's, or the segmenter's
         parts["object_masks"] = "oracle (simulator mask)" if seq == "oracle" else f"segmenter {seg}"
-    parts["ground_truth"] = sorted(k for k, v in parts.items() if v.startswith("oracle") or v.startswith("none"))
+    # "none (reads poses)": the oracle sequencer's perception. The "none" sequencer is the
+    # no-graph baseline, which works from the segmenter's masks like any other.
+    parts["ground_truth"] = sorted(k for k, v in parts.items() if v.startswith(("oracle", "none (")))
     return parts
 
 
