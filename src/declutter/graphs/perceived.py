@@ -156,23 +156,27 @@ def placed(
     """The paired current instances that sit at their goal (see ``at_goal``), or near a
     ``settled`` one."""
     shared = {g for g in match.values() if g is not None and list(match.values()).count(g) > 1}
-    return {
-        i
-        for i, g in match.items()
-        if g is not None
-        and (
-            at_goal(current == i, goal == g, ws, shared=g in shared)
-            or (g in settled and near_goal(current == i, goal == g, ws))
-        )
-    }
+    out = set()
+    for i, g in match.items():
+        if g is None:
+            continue
+        mine, theirs = current == i, goal == g
+        if at_goal(mine, theirs, ws, shared=g in shared) or (g in settled and near_goal(mine, theirs, ws)):
+            out.add(i)
+    return out
+
+
+def centre_distance_m(cells: np.ndarray, goal_cells: np.ndarray, ws: WorkspaceConfig) -> float:
+    """Metres between the centres of two non-empty sets of heightmap cells ((n, 2) indices)."""
+    offset = cells.mean(axis=0) - goal_cells.mean(axis=0)
+    return float(np.hypot(*offset)) * ws.pixel_size
 
 
 def near_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, radius: float = SETTLE_RADIUS) -> bool:
     """Whether the centres of a footprint and its goal footprint lie within ``radius``."""
     if not footprint.any() or not goal.any():
         return False
-    offset = np.argwhere(footprint).mean(axis=0) - np.argwhere(goal).mean(axis=0)
-    return float(np.hypot(*offset)) * ws.pixel_size <= radius
+    return centre_distance_m(np.argwhere(footprint), np.argwhere(goal), ws) <= radius
 
 
 def unfilled_goals(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None]) -> list[int]:
@@ -247,8 +251,7 @@ def at_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, shared
     cells = np.argwhere(goal)
     if len(cells) < 3:
         return False
-    offset = np.argwhere(footprint).mean(axis=0) - cells.mean(axis=0)
-    if float(np.hypot(*offset)) * ws.pixel_size > DONE_RADIUS:
+    if centre_distance_m(np.argwhere(footprint), cells, ws) > DONE_RADIUS:
         return False
     spread = np.sqrt(np.clip(np.linalg.eigvalsh(np.cov(cells.T)), 0.0, None))
     return bool(iou >= DONE_IOU_NEAR or spread[0] >= ROUND_ASPECT * spread[1])

@@ -80,9 +80,7 @@ def correlate(goal: torch.Tensor, templates: torch.Tensor, window: tuple[int, in
         # Zero padding of h / 2 keeps the circular correlation from wrapping onto valid cells;
         # rounded up to a multiple of 32 for a fast FFT size.
         size = -(-(g + h // 2) // 32) * 32
-        fg = torch.fft.rfft2(goal, s=(size, size))
-        ft = torch.fft.rfft2(_centred(templates, size, size))
-        return torch.fft.irfft2((fg[None] * ft.conj()).sum(dim=1), s=(size, size))[:, :g, :g]
+        return _circular(goal, templates, size, size)[:, :g, :g]
     r0, r1, c0, c1 = window
     if not (0 <= r0 < r1 <= g and 0 <= c0 < c1 <= g):
         raise ValueError(f"window {window} is not inside the {g} x {g} grid")
@@ -96,10 +94,14 @@ def correlate(goal: torch.Tensor, templates: torch.Tensor, window: tuple[int, in
     er, ec = min(lo_r + n_r, g), min(lo_c + n_c, g)
     crop[..., sr - lo_r : er - lo_r, sc - lo_c : ec - lo_c] = goal[..., sr:er, sc:ec]
     size_r, size_c = -(-n_r // 16) * 16, -(-n_c // 16) * 16  # no wrap onto the window: >= n
-    fg = torch.fft.rfft2(crop, s=(size_r, size_c))
-    ft = torch.fft.rfft2(_centred(templates, size_r, size_c))
-    out = torch.fft.irfft2((fg[None] * ft.conj()).sum(dim=1), s=(size_r, size_c))
-    return out[:, a : a + r1 - r0, a : a + c1 - c0]
+    return _circular(crop, templates, size_r, size_c)[:, a : a + r1 - r0, a : a + c1 - c0]
+
+
+def _circular(goal: torch.Tensor, templates: torch.Tensor, rows: int, cols: int) -> torch.Tensor:
+    """The circular cross-correlation on a (rows, cols) plane, summed over channels: (R, rows, cols)."""
+    fg = torch.fft.rfft2(goal, s=(rows, cols))
+    ft = torch.fft.rfft2(_centred(templates, rows, cols))
+    return torch.fft.irfft2((fg[None] * ft.conj()).sum(dim=1), s=(rows, cols))
 
 
 class PlaceNet(Pretrained, nn.Module):
