@@ -45,3 +45,31 @@ def test_depth_noise_is_seeded_and_drops_edges():
     assert len(np.unique(a[valid.nonzero()[0] + 5, valid.nonzero()[1] + 5])) > 1  # quantised jitter
     with pytest.raises(ValueError, match="depth must be"):
         add_depth_noise(depth[None], np.random.default_rng(0))
+
+
+def test_instances_off_the_workspace_are_dropped_and_the_rest_renumbered():
+    from declutter.perception.inputs import keep_in_workspace
+
+    cam = CameraConfig()
+    ext = look_at(cam.position, cam.target, cam.up)
+    depth = np.full((480, 640), 0.9, np.float32)
+    depth[:, :40] = 0.0  # no readings: an instance seen only there is dropped too
+    labels = np.full((480, 640), -1, np.int32)
+    labels[200:230, 300:340] = 4  # image centre: on the workspace
+    labels[0:20, 600:640] = 2  # image corner: off it
+    labels[300:320, 0:30] = 7  # no valid reading
+    labels[260:280, 360:380] = 9
+    bounds = np.array([[0.244, 0.756], [-0.256, 0.256]])
+    points = depth_to_points(depth, cam.intrinsics, ext)
+    inside = {
+        i: bool(
+            bounds[0, 0] - 0.02 <= np.median(points[..., 0][labels == i]) <= bounds[0, 1] + 0.02
+            and bounds[1, 0] - 0.02 <= np.median(points[..., 1][labels == i]) <= bounds[1, 1] + 0.02
+        )
+        for i in (2, 4, 9)
+    }
+    assert inside == {2: False, 4: True, 9: True}
+    out = keep_in_workspace(labels, depth, cam.intrinsics, ext, bounds)
+    assert out.dtype == np.int32
+    assert (out[labels == 4] == 0).all() and (out[labels == 9] == 1).all()  # in id order
+    assert (out[(labels == 2) | (labels == 7) | (labels == -1)] == -1).all()

@@ -79,19 +79,17 @@ def keep_in_workspace(
 ) -> np.ndarray:
     """Labels with every instance whose median point lies off the workspace (in the bin, on the
     robot) removed, and the rest renumbered 0..n-1 in order of appearance."""
-    pts, valid = world_points(depth, intrinsics, extrinsics)
-    out = np.full(labels.shape, -1, dtype=np.int32)
-    seen = valid & (labels >= 0)
-    seen_labels, xs, ys = labels[seen], pts[..., 0][seen], pts[..., 1][seen]
+    flat = labels.ravel()
+    seen = np.flatnonzero((depth.ravel() > 0) & (flat >= 0))
+    pts = depth_to_points(depth, intrinsics, extrinsics, pixels=seen)  # only the labelled readings
+    seen_labels = flat[seen]
+    order = np.argsort(seen_labels, kind="stable")
+    ids, start = np.unique(seen_labels[order], return_index=True)
+    remap = np.full(int(flat.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
     k = 0
-    for i in np.unique(labels):
-        if i < 0:
-            continue
-        m = seen_labels == i
-        if not m.any():
-            continue
-        x, y = np.median(xs[m]), np.median(ys[m])
+    for i, group in zip(ids, np.split(order, start[1:])):
+        x, y = np.median(pts[group, 0]), np.median(pts[group, 1])
         if bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin:
-            out[labels == i] = k
+            remap[i + 1] = k
             k += 1
-    return out
+    return remap[np.maximum(labels, -1) + 1]  # any negative label is background

@@ -87,11 +87,30 @@ class Camera:
         )
 
 
-def depth_to_points(depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray) -> np.ndarray:
-    """Back-project a metric depth image to world points, (H, W, 3)."""
+def depth_to_points(
+    depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarray, pixels: np.ndarray | None = None
+) -> np.ndarray:
+    """Back-project a metric depth image to world points, (H, W, 3); with ``pixels`` (flat
+    pixel indices) only those, (len(pixels), 3), the same floats."""
     pose = np.asarray(extrinsics, dtype=float)
     rays = _world_rays(depth.shape, np.asarray(intrinsics, dtype=float).tobytes(), pose.tobytes())
-    return depth[..., None] * rays + pose[:3, 3]
+    if pixels is None:
+        return depth[..., None] * rays + pose[:3, 3]
+    return depth.reshape(-1)[pixels, None] * rays.reshape(-1, 3)[pixels] + pose[:3, 3]
+
+
+def world_ray_planes(shape: tuple[int, int], intrinsics: np.ndarray, extrinsics: np.ndarray) -> np.ndarray:
+    """(3, H * W) the rays of :func:`depth_to_points` as one contiguous row per world axis: a
+    projection computes x and y for every pixel and z only for those that land in the workspace."""
+    k = np.asarray(intrinsics, dtype=float).tobytes()
+    return _ray_planes(tuple(shape), k, np.asarray(extrinsics, dtype=float).tobytes())
+
+
+@lru_cache(maxsize=4)
+def _ray_planes(shape: tuple[int, int], intrinsics: bytes, extrinsics: bytes) -> np.ndarray:
+    planes = np.ascontiguousarray(_world_rays(shape, intrinsics, extrinsics).reshape(-1, 3).T)
+    planes.setflags(write=False)
+    return planes
 
 
 @lru_cache(maxsize=4)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from declutter.simulation.camera import depth_to_points
+from declutter.simulation.camera import world_ray_planes
 
 
 @dataclass(frozen=True)
@@ -48,17 +48,23 @@ class WorkspaceConfig:
 
 def _project(depth, intrinsics, extrinsics, workspace: WorkspaceConfig):
     """Cells (rows, cols), heights and source-pixel indices of the visible points, lowest first."""
-    points = depth_to_points(depth, intrinsics, extrinsics).reshape(-1, 3)
-    valid = np.isfinite(points).all(axis=1) & (depth.reshape(-1) > 0)
-    b = workspace.bounds
-    rows = np.floor((points[:, 0] - b[0, 0]) / workspace.pixel_size).astype(np.int64)
-    cols = np.floor((points[:, 1] - b[1, 0]) / workspace.pixel_size).astype(np.int64)
+    # depth * ray + camera position per axis, as :func:`depth_to_points` computes it, but z only
+    # where x and y fall in the workspace. The rays are finite, so a point is finite exactly
+    # where its depth is; NaN never passes the comparisons.
+    flat = depth.reshape(-1)
+    rays = world_ray_planes(depth.shape, intrinsics, extrinsics)
+    origin = np.asarray(extrinsics, dtype=float)[:3, 3]
+    b, size = workspace.bounds, workspace.pixel_size
     n_rows, n_cols = workspace.shape
-    valid &= (rows >= 0) & (rows < n_rows) & (cols >= 0) & (cols < n_cols)
-    index = np.nonzero(valid)[0]
-    order = np.argsort(points[index, 2], kind="stable")  # later (higher) points overwrite lower ones
+    with np.errstate(invalid="ignore"):
+        rows = np.floor((flat * rays[0] + origin[0] - b[0, 0]) / size)
+        cols = np.floor((flat * rays[1] + origin[1] - b[1, 0]) / size)
+        inside = np.isfinite(flat) & (flat > 0) & (rows >= 0) & (rows < n_rows) & (cols >= 0) & (cols < n_cols)
+    index = np.nonzero(inside)[0]
+    z = flat[index] * rays[2, index] + origin[2]
+    order = np.argsort(z, kind="stable")  # later (higher) points overwrite lower ones
     index = index[order]
-    return rows[index], cols[index], points[index, 2], index
+    return rows[index].astype(np.int64), cols[index].astype(np.int64), z[order], index
 
 
 def project_label_map(
@@ -86,22 +92,26 @@ def project_label_map(
 def _fill_from_highest_neighbour(height: np.ndarray, layers: list[np.ndarray], iterations: int) -> None:
     """Fill NaN cells of ``height`` (and the same cells of each layer) from the highest of their
     eight neighbours (the first in row-major order on a tie), ``iterations`` times, in place.
-    Only the unseen cells are visited: they are a few percent of the grid."""
-    offsets = [(dr, dc) for dr in (0, 1, 2) for dc in (0, 1, 2)]
+    Only the unseen cells are visited (about a quarter of the grid: the camera's pixels, on the
+    far side of the table, are about as large as the cells)."""
+    n, m = height.shape
+    # Flat indices: the eight neighbours (and the cell) of padded cell p are p + offsets.
+    offsets = np.array([dr * (m + 2) + dc for dr in (0, 1, 2) for dc in (0, 1, 2)])
     for _ in range(iterations):
-        r, c = np.nonzero(np.isnan(height))
-        if not len(r):
+        hole = np.flatnonzero(np.isnan(height))
+        if not len(hole):
             break
-        padded = np.pad(height, 1, constant_values=np.nan)
-        cand = np.nan_to_num(np.stack([padded[r + dr, c + dc] for dr, dc in offsets]), nan=-np.inf)
+        padded = np.pad(np.nan_to_num(height, nan=-np.inf), 1, constant_values=-np.inf).ravel()
+        r, c = np.divmod(hole, m)
+        cand = padded[(r * (m + 2) + c)[None, :] + offsets[:, None]]
         pick = cand.argmax(axis=0)
-        best = cand[pick, np.arange(len(r))]
+        best = cand[pick, np.arange(len(hole))]
         fill = np.isfinite(best)
         r, c, pick = r[fill], c[fill], pick[fill]
-        dr, dc = pick // 3, pick % 3
+        dr, dc = np.divmod(pick, 3)
         height[r, c] = best[fill]
-        # A finite pick is a seen cell inside the grid (the NaN border never wins), and this
-        # pass writes only unseen ones: the layers can be read in place.
+        # A finite pick is a seen cell inside the grid (the border never wins), and this pass
+        # writes only unseen ones: the layers can be read in place.
         for x in layers:
             x[r, c] = x[r + dr - 1, c + dc - 1]
 

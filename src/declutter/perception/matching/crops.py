@@ -8,6 +8,7 @@ neighbours (which differ between current and goal scenes) do not leak into the d
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -16,16 +17,38 @@ from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
 
 @dataclass
 class TopDownScene:
+    """One view's top-down maps. ``labels`` must not change once ``cells`` has been read."""
+
     colour: np.ndarray  # (N, N, 3) uint8
     height: np.ndarray  # (N, N) float32 metres
     labels: np.ndarray  # (N, N) int32 instance ids, -1 none
 
+    @cached_property
+    def cells(self) -> dict[int, np.ndarray]:
+        """(n, 2) int64 cells of every instance, in row-major order as ``np.argwhere`` lists
+        them, from one sort: one matching reads each instance's cells several times."""
+        flat = self.labels.ravel()
+        seen = np.flatnonzero(flat >= 0)
+        order = seen[np.argsort(flat[seen], kind="stable")]
+        ids, start = np.unique(flat[order], return_index=True)
+        cells = np.stack(np.unravel_index(order, self.labels.shape), axis=1).astype(np.int64)
+        return {int(i): c for i, c in zip(ids, np.split(cells, start[1:]))}
+
+    def instance_cells(self, i: int) -> np.ndarray:
+        return self.cells.get(int(i), np.zeros((0, 2), dtype=np.int64))
+
     @property
     def ids(self) -> list[int]:
-        return [int(i) for i in np.unique(self.labels) if i >= 0]
+        return list(self.cells)
+
+    @cached_property
+    def features(self) -> np.ndarray:
+        """(N, N, 4) float64 colour in [0, 1] and height in decimetres, as template matching
+        compares them."""
+        return np.concatenate([self.colour / 255.0, self.height[..., None] * 10.0], axis=-1)
 
     def centroid(self, i: int) -> np.ndarray:
-        return np.argwhere(self.labels == i).mean(axis=0)
+        return self.instance_cells(i).mean(axis=0)
 
 
 def top_down(rgb, depth, labels, intrinsics, extrinsics, ws: WorkspaceConfig | None = None) -> TopDownScene:
@@ -47,8 +70,23 @@ def object_crop(scene: TopDownScene, i: int, size: int, stride: int) -> np.ndarr
     out[3][dst] = scene.height[rs, cs] * 10.0 * mask
     out[4][dst] = mask
     if stride > 1:
-        out = out.reshape(5, size // stride, stride, size // stride, stride).mean(axis=(2, 4))
+        out = _mean_pool(out, stride)
     return out
+
+
+def _mean_pool(x: np.ndarray, stride: int) -> np.ndarray:
+    """(C, H/stride, W/stride) block means, summed as ``mean(axis=(2, 4))`` of the blocked array
+    sums them (each block row, then the rows): the same floats, a tenth of the time."""
+    c, h, w = x.shape
+    blocks = x.reshape(c, h // stride, stride, w // stride, stride)
+    total = None
+    for dr in range(stride):
+        row = blocks[:, :, dr, :, 0].copy()
+        for dc in range(1, stride):
+            row += blocks[:, :, dr, :, dc]
+        total = row if total is None else total + row
+    total /= stride * stride
+    return total
 
 
 def rotate_crop(crop: np.ndarray, angle: float) -> np.ndarray:

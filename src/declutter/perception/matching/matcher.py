@@ -106,8 +106,8 @@ class LearnedMatcher(Matcher):
         """Pair left-over current objects with goal instances that have room for them (see
         ``MatcherConfig.merge_room``), most similar first."""
         c = self.cfg
-        area = {i: int((cur.labels == i).sum()) for i in c_ids}
-        room = {g: int((goal_scene.labels == g).sum()) for g in g_ids}
+        area = {i: len(cur.instance_cells(i)) for i in c_ids}
+        room = {g: len(goal_scene.instance_cells(g)) for g in g_ids}
         for i, g in out.items():
             if g is not None:
                 room[g] -= area.get(i, 0)

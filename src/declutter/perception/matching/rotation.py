@@ -13,11 +13,6 @@ import numpy as np
 from declutter.perception.matching.crops import TopDownScene
 
 
-def _features(scene: TopDownScene, cells: np.ndarray) -> np.ndarray:
-    r, c = cells[:, 0], cells[:, 1]
-    return np.concatenate([scene.colour[r, c] / 255.0, scene.height[r, c, None] * 10.0], axis=1)
-
-
 def _score(angles, pts, feats, goal: TopDownScene, g: int, centre) -> np.ndarray:
     n = goal.labels.shape[0]
     c, s = np.cos(angles)[:, None], np.sin(angles)[:, None]
@@ -26,9 +21,12 @@ def _score(angles, pts, feats, goal: TopDownScene, g: int, centre) -> np.ndarray
     ok = (rr >= 0) & (rr < n) & (cc >= 0) & (cc < n)
     rr, cc = np.where(ok, rr, 0), np.where(ok, cc, 0)
     inside = ok & (goal.labels[rr, cc] == g)
-    gf = np.concatenate([goal.colour[rr, cc] / 255.0, goal.height[rr, cc, None] * 10.0], axis=-1)
-    agree = np.exp(-((gf - feats[None]) ** 2).sum(axis=-1) / 0.05)
-    return (inside * agree).mean(axis=1)
+    # Colour and height agreement, computed only where the turned object lands on the goal
+    # instance (elsewhere it counts 0): most turns of a wrong candidate miss it.
+    a, k = np.nonzero(inside)
+    weighted = np.zeros(inside.shape)
+    weighted[a, k] = np.exp(-((goal.features[rr[a, k], cc[a, k]] - feats[k]) ** 2).sum(axis=-1) / 0.05)
+    return weighted.mean(axis=1)
 
 
 def estimate_rotation(
@@ -38,14 +36,14 @@ def estimate_rotation(
 
     The score (overlap of the turned object with the goal instance, weighted by colour and
     height agreement) also tells whether the two are the same object at all."""
-    cells = np.argwhere(current.labels == i)
-    goal_cells = np.argwhere(goal.labels == g)
+    cells = current.instance_cells(i)
+    goal_cells = goal.instance_cells(g)
     if len(cells) == 0 or len(goal_cells) == 0:
         return 0.0, 0.0
     pivot = cells.mean(axis=0)  # the whole object's centroid, before subsampling
     if len(cells) > max_points:  # an even subsample, the same for every call
         cells = cells[np.linspace(0, len(cells) - 1, max_points).astype(int)]
-    feats = _features(current, cells)
+    feats = current.features[cells[:, 0], cells[:, 1]]
     pts = cells - pivot
     centre = goal_cells.mean(axis=0)
     coarse = np.radians(np.arange(0, 360, coarse_deg))
