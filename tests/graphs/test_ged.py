@@ -100,3 +100,30 @@ def test_scene_sized_pair_is_solved():
     # The mapping it returns attains the distance it reports.
     m = np.array(r.mapping)
     assert sorted(x for x in m if x >= 0) == sorted(set(x for x in m if x >= 0))
+
+
+def test_twin_images_and_sibling_batches_change_no_distance(monkeypatch):
+    """Isolated non-targets are twins (one tried per class); siblings are bounded in batches."""
+    from declutter.graphs import ged
+
+    rng = np.random.default_rng(7)
+    for _ in range(8):
+        l1, a1 = _random(rng, 4)
+        l2, a2 = _random(rng, 3)
+        l2, a2b = l2 + ["nt"] * 3, np.zeros((6, 6), bool)
+        a2b[:3, :3] = a2
+        expected = _brute_force(l1, a1, l2, a2b)
+        assert graph_edit_distance(l1, a1, l2, a2b).distance == expected
+    pairs = [(_random(rng, 9, 0.3), _random(rng, 12, 0.25)) for _ in range(6)]
+    batched = [graph_edit_distance(*g1, *g2).distance for g1, g2 in pairs]
+    monkeypatch.setattr(ged, "BATCH", 1)
+    assert [graph_edit_distance(*g1, *g2).distance for g1, g2 in pairs] == batched
+
+
+def test_a_capped_search_says_so_and_returns_an_upper_bound():
+    rng = np.random.default_rng(8)
+    g1, g2 = _random(rng, 9, 0.35), _random(rng, 13, 0.3)
+    exact = graph_edit_distance(*g1, *g2)
+    capped = graph_edit_distance(*g1, *g2, max_nodes=2)
+    assert exact.exact and exact.nodes > 2
+    assert not capped.exact and capped.distance >= exact.distance

@@ -10,7 +10,9 @@ second or to deletion. Every node is bounded from below by an optimal assignment
 to already-mapped vertices exactly and the edges among the remaining ones by half their degree
 difference (each such edge is seen from both ends), which is admissible. The same assignment
 completed into a full mapping gives an upper bound at every node, so good solutions appear
-early and most of the tree is pruned.
+early and most of the tree is pruned. Siblings at the top of the stack are expanded together
+(``BATCH``): their children's bounds are one vectorised computation, which is where numpy's
+per-call overhead went, and the search stays exact.
 """
 
 from __future__ import annotations
@@ -71,38 +73,47 @@ class _Problem:
         kept = int((self.a1 * self.a2[mapping][:, mapping]).sum()) // 2
         return vertex + self.e1 + self.e2 - 2 * kept
 
-    def children(self, u, mapped, images, rest, free, candidates):
-        """For every image ``v`` in ``candidates`` (a subset of ``free``) of vertex ``u``: the cost
-        it adds, a lower bound on completing the rest after it, and the assignment attaining it.
+    def costs(self, mappings: np.ndarray) -> np.ndarray:
+        """:meth:`cost` of each row of ``mappings`` (m, n1)."""
+        vertex = (self.n2 - self.n1) + self.relabel[np.arange(self.n1)[None, :], mappings].sum(1)
+        kept = (self.a1[None] * self.a2[mappings[:, :, None], mappings[:, None, :]]).sum((1, 2)) // 2
+        return vertex + self.e1 + self.e2 - 2 * kept
 
-        The bound assigns the remaining vertices to the unused ones (rectangular Hungarian):
-        edges to mapped vertices are counted exactly, edges among the remaining ones by half
-        their degree difference; unused vertices left over are inserted with their edges.
+    def children(self, u, mapped, images, rest, free, first):
+        """Every child of a batch of nodes at one depth: node ``b`` has mapped ``mapped`` (the
+        same vertices for all) onto ``images[b]`` and leaves ``free[b]`` unused; its children
+        give ``u`` the image ``free[b, j]`` for every ``j`` with ``first[b, j]``.
+
+        Returns, per child: its node, the cost ``u``'s image adds, a lower bound on completing
+        the rest after it, and the assignment of ``rest`` attaining that bound. The bound
+        assigns the remaining vertices to the unused ones (rectangular Hungarian): edges to
+        mapped vertices are counted exactly, edges among the remaining ones by half their
+        degree difference; unused vertices left over are inserted with their edges. All its
+        terms are halves of integers, so batching changes no value.
         """
         a1, a2 = self.a1, self.a2
-        a1_rest = a1[rest]  # (r, n1)
-        a2_free = a2[free]  # (s, n2)
-        step = self.relabel[u, free] + np.abs(a1[u, mapped][None, :] - a2_free[:, images]).sum(1)
+        nb, s = free.shape
         r = len(rest)
-        to_m = a1_rest[:, mapped]  # (r, k)
-        to_img = a2_free[:, images]  # (s, k)
-        ham = to_m @ (1 - to_img).T + (1 - to_m) @ to_img.T  # (r, s) edges to mapped vertices
-        e_rest = a1_rest[:, u]  # (r,) edges from the remaining vertices to u
-        ff = a2_free[:, free]  # (s, s)
-        d_rest = a1_rest[:, rest].sum(1) / 2.0
-        d_free_all = ff.sum(1)
-        ins_base = 1.0 + to_img.sum(1)
-        sub_base = self.relabel[rest][:, free] + ham
-        c = np.asarray(candidates, dtype=np.int64)
-        k = np.arange(len(free) - 1)
-        cols = k[None, :] + (k[None, :] >= c[:, None])  # (c, s-1): the unused vertices besides v
-        e_free = ff[cols, c[:, None]]  # edges from the other unused vertices to v
-        d_free = (d_free_all[cols] - e_free) / 2.0
-        ins = ins_base[cols] + e_free + d_free  # (c, s-1)
+        to_img = a2[free[:, :, None], images[:, None, :]]  # (b, s, k) edges to the images
+        step = self.relabel[u, free] + np.abs(a1[u, mapped][None, None, :] - to_img).sum(2)
+        to_m = a1[rest][:, mapped]  # (r, k)
+        ham = to_m @ (1 - to_img).transpose(0, 2, 1) + (1 - to_m) @ to_img.transpose(0, 2, 1)  # (b, r, s)
+        e_rest = a1[rest, u]  # (r,) edges from the remaining vertices to u
+        ff = a2[free[:, :, None], free[:, None, :]]  # (b, s, s)
+        d_rest = a1[rest][:, rest].sum(1) / 2.0
+        ins_base = 1.0 + to_img.sum(2)  # (b, s)
+        sub_base = self.relabel[rest][:, free].transpose(1, 0, 2) + ham  # (b, r, s)
+        node, j = np.nonzero(first)
+        k = np.arange(s - 1)
+        cols = k[None, :] + (k[None, :] >= j[:, None])  # (c, s-1): the unused vertices besides the image
+        e_free = ff[node[:, None], cols, j[:, None]]  # edges from the other unused vertices to the image
+        d_free = (ff.sum(2)[node[:, None], cols] - e_free) / 2.0
+        ins = ins_base[node[:, None], cols] + e_free + d_free  # (c, s-1)
         total_ins = ins.sum(1)
+        step = step[node, j]
         if r == 0:
-            return [(float(step[j]), float(total_ins[n]), np.zeros(0, dtype=np.int64)) for n, j in enumerate(c)]
-        sub = np.transpose(sub_base[:, cols], (1, 0, 2))  # (c, r, s-1)
+            return node, free[node, j], step, total_ins, np.zeros((len(node), 0), dtype=np.int64)
+        sub = sub_base[node[:, None, None], np.arange(r)[None, :, None], cols[:, None, :]]  # (c, r, s-1)
         sub = (
             sub
             + np.abs(e_rest[None, :, None] - e_free[:, None, :])
@@ -111,10 +122,10 @@ class _Problem:
         reduced = sub - ins[:, None, :]
         # r <= s - 1, so every row is assigned and the rows come back in order.
         picked = np.stack([linear_sum_assignment(m)[1] for m in reduced])  # (c, r)
-        n_idx = np.arange(len(c))[:, None]
+        n_idx = np.arange(len(node))[:, None]
         bounds = total_ins + reduced[n_idx, np.arange(r)[None, :], picked].sum(1)
-        assigns = free[cols[n_idx, picked]]
-        return [(float(step[j]), float(bounds[n]), assigns[n]) for n, j in enumerate(c.tolist())]
+        assigns = free[node[:, None], cols[n_idx, picked]]
+        return node, free[node, j], step, bounds, assigns
 
 
 def graph_edit_distance(labels1, adjacency1, labels2, adjacency2, max_nodes: int | None = None) -> GEDResult:
@@ -135,6 +146,9 @@ def graph_edit_distance(labels1, adjacency1, labels2, adjacency2, max_nodes: int
     return _solve(_Problem(labels1, a1, labels2, a2), max_nodes)
 
 
+BATCH = 8  # sibling nodes expanded together: their children share one vectorised bound
+
+
 def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
     if p.n1 == 0:
         return GEDResult(p.n2 + p.e2, (), 0, True)
@@ -146,39 +160,51 @@ def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
     # Stack entries: (lower bound, depth, cost so far, images of order[:depth]).
     stack = [(0.0, 0, 0.0, np.zeros(0, np.int64))]
     while stack:
-        f, depth, g, images = stack.pop()
-        if math.ceil(f - 1e-9) >= best:
-            continue  # pushed before ``best`` improved
-        if max_nodes is not None and nodes >= max_nodes:
+        # The top of the stack and the siblings under it at the same depth, most promising first.
+        batch = []
+        while stack and len(batch) < BATCH and (not batch or stack[-1][1] == batch[0][1]):
+            entry = stack.pop()
+            if math.ceil(entry[0] - 1e-9) < best:  # else pushed before ``best`` improved
+                batch.append(entry)
+        if not batch:
+            continue
+        if max_nodes is not None and nodes + len(batch) > max_nodes:
             exact = False
             break
-        nodes += 1
+        nodes += len(batch)
+        depth = batch[0][1]
         u = int(order[depth])
-        used = np.zeros(p.n2, dtype=bool)
-        used[images] = True
-        free = np.nonzero(~used)[0]
-        _, first = np.unique(p.twin[free], return_index=True)
-        candidates = np.sort(first)
+        images = np.stack([e[3] for e in batch]) if depth else np.zeros((len(batch), 0), np.int64)
+        used = np.zeros((len(batch), p.n2), dtype=bool)
+        used[np.arange(len(batch))[:, None], images] = True
+        free = np.nonzero(~used)[1].reshape(len(batch), p.n2 - depth)
+        # Twins are interchangeable images: only the first unused one of each class.
+        tw = p.twin[free]
+        first = ~((tw[:, :, None] == tw[:, None, :]) & np.tri(p.n2 - depth, k=-1, dtype=bool)).any(2)
         rest = order[depth + 1 :]
-        kids = []
-        kid_bounds = p.children(u, order[:depth], images, rest, free, candidates.tolist())
-        for v, (step, h, assign) in zip(free[candidates].tolist(), kid_bounds):
-            g_child = g + step
-            lb = math.ceil(g_child + h - 1e-9)
-            if lb >= best:
-                continue
-            img_child = np.append(images, v)
-            full = np.empty(p.n1, dtype=np.int64)
-            full[order[: depth + 1]] = img_child
-            full[rest] = assign
-            if p.cost(full) < best:
-                best_map = _local_search(p, full)
-                best = p.cost(best_map)
-            if depth + 1 == p.n1 or lb >= best:
-                continue  # a leaf is scored exactly by ``cost``
-            kids.append((g_child + h, depth + 1, g_child, img_child))
-        kids.sort(key=lambda k: k[0], reverse=True)  # most promising on top
-        stack.extend(kids)
+        node, image, step, h, assign = p.children(u, order[:depth], images, rest, free, first)
+        g_child = np.array([e[2] for e in batch])[node] + step
+        keep = np.nonzero(np.ceil(g_child + h - 1e-9) < best)[0]
+        if not len(keep):
+            continue
+        node, image, g_child, h, assign = node[keep], image[keep], g_child[keep], h[keep], assign[keep]
+        img_child = np.concatenate([images[node], image[:, None]], axis=1)
+        full = np.empty((len(keep), p.n1), dtype=np.int64)
+        full[:, order[: depth + 1]] = img_child
+        full[:, rest] = assign
+        costs = p.costs(full)
+        for c in np.nonzero(costs < best)[0]:
+            if costs[c] < best:  # ``best`` may have improved on an earlier child
+                improved = _local_search(p, full[c])
+                if p.cost(improved) < best:
+                    best_map, best = improved, p.cost(improved)
+        if depth + 1 == p.n1:
+            continue  # a leaf is scored exactly by ``costs``
+        f = g_child + h
+        live = np.nonzero(np.ceil(f - 1e-9) < best)[0]
+        # Pushed so that the first node's children come out first, each node's best child first.
+        live = live[np.lexsort((-f[live], -node[live]))]
+        stack.extend(zip(f[live].tolist(), [depth + 1] * len(live), g_child[live].tolist(), img_child[live]))
     return GEDResult(int(best), tuple(int(x) for x in best_map), nodes, exact)
 
 
