@@ -47,3 +47,62 @@ def test_grasp_yaw_kept_inside_the_wrist_window_and_folded_outside():
     assert normalize_grasp_yaw(hi - 0.1) == pytest.approx(hi - 0.1)
     folded = normalize_grasp_yaw(hi + 0.5)
     assert 0 <= folded < math.pi and math.isclose((hi + 0.5 - folded) % math.pi, 0, abs_tol=1e-9)
+
+
+class _FakeGroundTruth:
+    """Just what OraclePlacer.plan reads: one held target whose goal another object blocks."""
+
+    class _Robot:
+        @staticmethod
+        def grasp_target_pose():
+            return (0.5, 0.0, 0.3), 0.0
+
+    def __init__(self):
+        from types import SimpleNamespace
+
+        import numpy as np
+
+        self.world = SimpleNamespace(robot=self._Robot())
+        self.episode = SimpleNamespace(goal_poses={3: PlanarPose(0.4, 0.1, 0.0)})
+        self._points = np.zeros((4, 3))
+
+    def held_body(self):
+        return 3
+
+    def is_target(self, body):
+        return body == 3
+
+    def points(self, body):
+        return self._points
+
+    def active(self):
+        return [3, 4]
+
+    def goal_blockers(self, body):
+        return [4]
+
+
+def test_the_oracle_placer_keeps_a_target_on_the_table_and_moves_on_after_failed_places(monkeypatch):
+    from declutter.agents.base import Action
+    from declutter.agents.oracle.placer import MAX_REPEATS, OraclePlacer
+
+    asked = []
+
+    def buffer_pose(self, body, obstacles, turn=0.0, skip=0, on_goals=False):
+        asked.append((skip, on_goals))
+        if not on_goals:  # clutter: no spot off every goal
+            return None
+        return Action("place", 0.3 + 0.01 * skip, 0.0, 0.0, info={"object": body, "to": "buffer on a goal"})
+
+    monkeypatch.setattr(OraclePlacer, "_buffer_pose", buffer_pose)
+    placer = OraclePlacer()
+    placer.reset(_FakeGroundTruth())
+    first = placer.plan(None)
+    assert first.primitive == "place" and first.info["to"] == "buffer on a goal"
+    assert asked == [(0, False), (0, True)]
+    # The hand did not move (the place could not be executed): the next spot, not the same one.
+    second = placer.plan(None)
+    assert second.primitive == "place" and second.x > first.x
+    for _ in range(MAX_REPEATS - 2):
+        placer.plan(None)
+    assert placer.plan(None).primitive == "place_in_bin"  # gives up in the end: no endless loop

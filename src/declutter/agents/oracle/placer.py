@@ -14,9 +14,13 @@ from declutter.simulation.primitives import reachable_from_above
 from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
 from declutter.tasks import footprint as fp
 
+MAX_REPEATS = 5  # places asked from one spot before the object goes to the bin after all
+
 
 class OraclePlacer(_OraclePart, Placer):
     """Goal pose when the goal is free, else the nearest free buffer; non-targets to the bin.
+    A target goes to the bin only when no spot is left on the table: a buffer on another
+    target's goal is better than losing it for good.
 
     When the wrist cannot turn the object to its goal yaw from the present grasp, it sets the
     object down a quarter turn round, near its goal, so the next grasp can.
@@ -25,6 +29,7 @@ class OraclePlacer(_OraclePart, Placer):
     def reset(self, ground_truth: GroundTruth | None) -> None:
         super().reset(ground_truth)
         self.repeats: dict[tuple, int] = {}
+        self.buffer_tries: dict[tuple, int] = {}
 
     def plan(self, obs: Observation) -> Action:
         gt = self.gt
@@ -33,7 +38,7 @@ class OraclePlacer(_OraclePart, Placer):
         gpos, _ = gt.world.robot.grasp_target_pose()
         key = (held, *np.round(gpos, 2))
         repeats = self.repeats[key] = self.repeats.get(key, 0) + 1
-        if held is None or not gt.is_target(held) or repeats > 2:
+        if held is None or not gt.is_target(held) or repeats > MAX_REPEATS:
             return Action("place_in_bin", info={"object": held})
         goal = gt.episode.goal_poses[held]
         # Neighbours' surface points, once per decision: every candidate pose is checked against them.
@@ -49,7 +54,11 @@ class OraclePlacer(_OraclePart, Placer):
                 if action is not None:
                     action.info["to"] = "turn"
                     return action
-        buffer = self._buffer_pose(held, obstacles)
+        # A buffer place that failed from here before: the next spot, not the same one again.
+        skip = self.buffer_tries[key] = self.buffer_tries.get(key, -1) + 1
+        buffer = self._buffer_pose(held, obstacles, skip=skip)
+        if buffer is None:  # clutter leaves no spot off every goal: another target's goal will do
+            buffer = self._buffer_pose(held, obstacles, skip=skip, on_goals=True)
         if buffer is not None:
             return buffer
         return Action("place_in_bin", info={"object": held, "why": "no buffer"})
@@ -77,12 +86,16 @@ class OraclePlacer(_OraclePart, Placer):
         px, py, gy = reachable[0]
         return Action("place", float(px), float(py), float(gy), info={"object": body})
 
-    def _buffer_pose(self, body: int, obstacles: np.ndarray, turn: float = 0.0) -> Action | None:
-        """A free spot near the goal that is no unfinished target's goal; the object turned by ``turn``."""
+    def _buffer_pose(
+        self, body: int, obstacles: np.ndarray, turn: float = 0.0, skip: int = 0, on_goals: bool = False
+    ) -> Action | None:
+        """A free spot near the goal that is no unfinished target's goal (``on_goals``: that may
+        be one), the object turned by ``turn``; ``skip``: pass over that many feasible spots."""
         gt, w = self.gt, self.gt.world
         ep = gt.episode
         occupied = [gt.cells(b, dilate=3) for b in gt.active() if b != body]
-        occupied += [ep.goal_cells[t] for t in ep.targets if t != body and not gt.done(t)]
+        if not on_goals:
+            occupied += [ep.goal_cells[t] for t in ep.targets if t != body and not gt.done(t)]
         occupied = np.unique(np.concatenate(occupied)) if occupied else np.zeros(0, dtype=np.int64)
         pts = w.objects[body].collision_points()
         yaw = w.planar_pose(body).yaw + turn
@@ -95,7 +108,9 @@ class OraclePlacer(_OraclePart, Placer):
             cells = fp.model_cells(pts, x, y, yaw, dilate=2)
             if fp.overlap(cells, occupied) == 0 and (turn or fp.overlap(cells, ep.goal_cells[body]) == 0):
                 action = self._gripper_pose_for(body, x, y, yaw, obstacles, symmetric=False)
-                if action is not None:
-                    action.info["to"] = "buffer"
+                if action is not None and skip:
+                    skip -= 1
+                elif action is not None:
+                    action.info["to"] = "buffer on a goal" if on_goals else "buffer"
                     return action
         return None
