@@ -106,3 +106,15 @@ def test_the_oracle_placer_keeps_a_target_on_the_table_and_moves_on_after_failed
     for _ in range(MAX_REPEATS - 2):
         placer.plan(None)
     assert placer.plan(None).primitive == "place_in_bin"  # gives up in the end: no endless loop
+
+
+def test_the_oracle_grasper_plans_nothing_for_an_instance_that_is_no_body():
+    """A graph sequencer's instance ids are bodies with oracle masks, but not a piece it split
+    off an instance (``split_spills``): the oracle grasper has nothing to plan on there."""
+    from types import SimpleNamespace
+
+    from declutter.agents.oracle.parts import OracleGrasper
+
+    grasper = OracleGrasper()
+    grasper.reset(SimpleNamespace(world=SimpleNamespace(objects={5: None, 6: None})))
+    assert grasper.plan(None, 99) is None

@@ -16,6 +16,9 @@ from declutter.agents.base import Observation
 class Segmenter(ABC):
     name = "segmenter"
     uses_ground_truth = False
+    # Whether one instance may hold two touching objects (the sequencer then splits a placed
+    # instance's spill off); the simulator's masks never do.
+    may_merge_objects = True
 
     def reset(self, ground_truth=None) -> None:
         """Start of an episode; oracle segmenters get ground truth here."""

@@ -17,6 +17,7 @@ class OracleSegmenter(Segmenter):
 
     name = "oracle"
     uses_ground_truth = True
+    may_merge_objects = False
 
     def reset(self, ground_truth=None) -> None:
         if ground_truth is None:

@@ -134,6 +134,8 @@ class OracleGrasper(_OraclePart, Grasper):
 
     def plan(self, obs: Observation, obj: int, allow_push: bool = False) -> Action | None:
         gt = self.gt
+        if obj not in gt.world.objects:  # an instance id that is no body: nothing to plan on
+            return None
         others = [b for b in gt.active() if b != obj]
         obstacles = np.concatenate([gt.points(b) for b in others]) if others else np.zeros((0, 3))
         pos, _ = gt.world.pose(obj)
