@@ -73,3 +73,26 @@ def test_instances_off_the_workspace_are_dropped_and_the_rest_renumbered():
     assert out.dtype == np.int32
     assert (out[labels == 4] == 0).all() and (out[labels == 9] == 1).all()  # in id order
     assert (out[(labels == 2) | (labels == 7) | (labels == -1)] == -1).all()
+
+
+def test_instances_grow_into_raised_rim_pixels_but_not_across_the_table():
+    from declutter.perception.learned import grow_into_raised_pixels
+    from declutter.simulation.camera import world_ray_planes
+
+    cam = CameraConfig()
+    ext = look_at(cam.position, cam.target, cam.up)
+    rays = world_ray_planes((480, 640), cam.intrinsics, ext)
+    height = np.zeros((480, 640))
+    height[195:246, 295:341] = 0.03  # an object's top and its rim
+    height[195:246, 343:346] = 0.03  # a neighbour 2 px away across bare table
+    height[100:111, 100:111] = 0.03  # an object nobody labelled, far away
+    depth = ((height.reshape(-1) - ext[2, 3]) / rays[2]).reshape(480, 640).astype(np.float32)
+    labels = np.full((480, 640), -1, np.int32)
+    labels[200:241, 300:336] = 0  # the instance as predicted: its rim missing
+    grown = grow_into_raised_pixels(labels, depth, cam.intrinsics, ext, px=3)
+    assert (grown[197:244, 297:339] == 0).all()  # 3 px of rim joined
+    assert (grown[195, 295:341] == -1).all() and (grown[195:246, 340] == -1).all()  # 4-5 px out: not
+    assert (grown[195:246, 343:346] == -1).all()  # across the table: not
+    assert (grown[100:111, 100:111] == -1).all()
+    assert (labels[197, 300] == -1) and grown.dtype == labels.dtype  # the input is not changed
+    assert np.array_equal(grow_into_raised_pixels(labels, depth, cam.intrinsics, ext, px=0), labels)
