@@ -22,9 +22,11 @@ class LearnedSegmenterConfig:
     """Run-time steps after the network (its own clustering settings travel with the weights)."""
 
     # Full-resolution pixels: unlabelled pixels standing ``min_height`` above the table within
-    # this distance of an instance join the nearest one. The foreground, predicted at half
-    # resolution and upsampled, loses the objects' rims (0: off).
-    grow_px: int = 3
+    # this distance of an instance join it. The foreground, predicted at half resolution and
+    # upsampled, loses the objects' rims. Off by default: 3 px raised every image score
+    # (README, "Rim growth") but cost the learned agent episodes, whose footprint thresholds
+    # were set on the masks without it (rot, first 26 episodes: 21 -> 16 completed).
+    grow_px: int = 0
     min_height: float = 0.006  # m
 
 
