@@ -92,7 +92,7 @@ class _Problem:
         terms are halves of integers, so batching changes no value.
         """
         a1, a2 = self.a1, self.a2
-        nb, s = free.shape
+        s = free.shape[1]
         r = len(rest)
         to_img = a2[free[:, :, None], images[:, None, :]]  # (b, s, k) edges to the images
         step = self.relabel[u, free] + np.abs(a1[u, mapped][None, None, :] - to_img).sum(2)
