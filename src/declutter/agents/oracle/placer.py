@@ -54,7 +54,8 @@ class OraclePlacer(_OraclePart, Placer):
                 if action is not None:
                     action.info["to"] = "turn"
                     return action
-        # A buffer place that failed from here before: the next spot, not the same one again.
+        # A buffer asked for from this spot before (its place failed, or the object was brought
+        # back here): the next spot, not the same one again.
         skip = self.buffer_tries[key] = self.buffer_tries.get(key, -1) + 1
         buffer = self._buffer_pose(held, obstacles, skip=skip)
         if buffer is None:  # clutter leaves no spot off every goal: another target's goal will do
