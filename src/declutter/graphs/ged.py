@@ -68,10 +68,7 @@ class _Problem:
 
     def cost(self, mapping: np.ndarray) -> int:
         """Exact edit cost of a complete injective mapping of the first graph into the second."""
-        src = np.arange(self.n1)
-        vertex = (self.n2 - self.n1) + int(self.relabel[src, mapping].sum())
-        kept = int((self.a1 * self.a2[mapping][:, mapping]).sum()) // 2
-        return vertex + self.e1 + self.e2 - 2 * kept
+        return int(self.costs(np.asarray(mapping)[None])[0])
 
     def costs(self, mappings: np.ndarray) -> np.ndarray:
         """:meth:`cost` of each row of ``mappings`` (m, n1)."""
@@ -196,8 +193,9 @@ def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
         for c in np.nonzero(costs < best)[0]:
             if costs[c] < best:  # ``best`` may have improved on an earlier child
                 improved = _local_search(p, full[c])
-                if p.cost(improved) < best:
-                    best_map, best = improved, p.cost(improved)
+                cost = p.cost(improved)
+                if cost < best:
+                    best_map, best = improved, cost
         if depth + 1 == p.n1:
             continue  # a leaf is scored exactly by ``costs``
         f = g_child + h

@@ -129,9 +129,7 @@ def perceive(
             cache.update(key=key, goal=goal)
     done = placed(current, goal, match, ws, settled)
     # With the simulator's masks a spill is no merged neighbour, and a new id would be no body.
-    current, spilled = (
-        split_spills(current, goal, match, done) if getattr(segmenter, "may_merge_objects", True) else (current, match)
-    )
+    current, spilled = split_spills(current, goal, match, done) if segmenter.may_merge_objects else (current, match)
     new = sorted(spilled.keys() - match.keys())
     if new:
         matcher.score_new_instances(current, new)

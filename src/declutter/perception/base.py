@@ -61,6 +61,16 @@ def instance_ids(segmentation: np.ndarray) -> list[int]:
     return [int(i) for i in np.unique(segmentation) if i >= 0]
 
 
+def pixels_by_instance(labels: np.ndarray) -> dict[int, np.ndarray]:
+    """Ascending flat indices of each instance's pixels (ids >= 0, in id order), from one stable
+    sort instead of a comparison of the whole image per instance."""
+    flat = labels.ravel()
+    seen = np.flatnonzero(flat >= 0)
+    order = seen[np.argsort(flat[seen], kind="stable")]
+    ids, start = np.unique(flat[order], return_index=True)
+    return {int(i): group for i, group in zip(ids, np.split(order, start[1:]))}
+
+
 class ImageSegmenter(Segmenter):
     """A segmenter that sees pixels only: one ``segment`` for both images, the goal's result
     kept for the episode (the goal image never changes), objects off the workspace dropped."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from declutter.perception.base import pixels_by_instance
 from declutter.simulation.camera import depth_to_points
 
 MAX_DEPTH = 3.0  # m: readings beyond this (or non-finite, or <= 0) count as missing
@@ -79,16 +80,11 @@ def keep_in_workspace(
 ) -> np.ndarray:
     """Labels with every instance whose median point lies off the workspace (in the bin, on the
     robot) removed, and the rest renumbered 0..n-1 in order of appearance."""
-    flat = labels.ravel()
-    seen = np.flatnonzero((depth.ravel() > 0) & (flat >= 0))
-    pts = depth_to_points(depth, intrinsics, extrinsics, pixels=seen)  # only the labelled readings
-    seen_labels = flat[seen]
-    order = np.argsort(seen_labels, kind="stable")
-    ids, start = np.unique(seen_labels[order], return_index=True)
-    remap = np.full(int(flat.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
+    remap = np.full(int(labels.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
     k = 0
-    for i, group in zip(ids, np.split(order, start[1:])):
-        x, y = np.median(pts[group, 0]), np.median(pts[group, 1])
+    for i, pixels in pixels_by_instance(np.where(depth > 0, labels, -1)).items():
+        pts = depth_to_points(depth, intrinsics, extrinsics, pixels=pixels)  # its readings only
+        x, y = np.median(pts[:, 0]), np.median(pts[:, 1])
         if bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin:
             remap[i + 1] = k
             k += 1

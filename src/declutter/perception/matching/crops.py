@@ -12,6 +12,7 @@ from functools import cached_property
 
 import numpy as np
 
+from declutter.perception.base import pixels_by_instance
 from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
 
 
@@ -27,12 +28,11 @@ class TopDownScene:
     def cells(self) -> dict[int, np.ndarray]:
         """(n, 2) int64 cells of every instance, in row-major order as ``np.argwhere`` lists
         them, from one sort: one matching reads each instance's cells several times."""
-        flat = self.labels.ravel()
-        seen = np.flatnonzero(flat >= 0)
-        order = seen[np.argsort(flat[seen], kind="stable")]
-        ids, start = np.unique(flat[order], return_index=True)
-        cells = np.stack(np.unravel_index(order, self.labels.shape), axis=1).astype(np.int64)
-        return {int(i): c for i, c in zip(ids, np.split(cells, start[1:]))}
+        shape = self.labels.shape
+        return {
+            i: np.stack(np.unravel_index(px, shape), axis=1).astype(np.int64)
+            for i, px in pixels_by_instance(self.labels).items()
+        }
 
     def instance_cells(self, i: int) -> np.ndarray:
         return self.cells.get(int(i), np.zeros((0, 2), dtype=np.int64))
