@@ -5,11 +5,12 @@ import torch
 from declutter.agents.base import Observation
 from declutter.agents.graspers.heuristic import HeuristicGrasper
 from declutter.agents.graspers.learned import LearnedGrasper
-from declutter.agents.graspers.masks import MaskSource
+from declutter.agents.graspers.masks import MOVED_GRID_INSET, MaskSource, grid_over
 from declutter.agents.registry import describe_parts, make_grasper
 from declutter.evaluation.episode import execute
 from declutter.policies.push_grasp import PushGraspConfig, PushGraspNet
 from declutter.policies.push_grasp.policy import PUSH_REACH, PushGraspPolicy
+from declutter.simulation.heightmap import WorkspaceConfig
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.primitives import Primitives
 
@@ -79,3 +80,32 @@ def test_pixel_graspers_by_name_and_their_parts():
         and parts["object_masks"].startswith("oracle")
         and "object_masks" in parts["ground_truth"]
     )
+
+
+def test_grid_over_moves_the_grid_only_for_a_point_off_it():
+    ws = WorkspaceConfig()
+    assert grid_over(ws, 0.5, 0.1) is ws
+    moved = grid_over(ws, 0.5, -0.33)
+    b = moved.bounds
+    assert moved.shape == ws.shape and moved.center[0] == ws.center[0]
+    assert b[1, 0] + MOVED_GRID_INSET <= -0.33 < b[1, 0] + MOVED_GRID_INSET + 0.02  # the least whole step
+    assert grid_over(ws, 0.5, -0.331) == moved  # nearby points keep the grid (and its memory)
+
+
+def test_learned_grasper_picks_an_object_off_the_workspace(world):
+    model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
+    body = world.add_object(model, 0.5, -0.34, 0.0)
+    world.settle()
+    assert not world.in_workspace(body)
+    masks = _SimulatorMask()
+    grasper = LearnedGrasper.from_pretrained(masks)
+    grasper.reset()
+    obs = _observe(world, masks)
+    action = grasper.plan(obs, body)
+    assert action is not None and action.info["grid_centre"][1] < 0
+    if action.primitive == "grasp":
+        assert execute(Primitives(world), action).success and world.pose(body)[0][2] > 0.15
+    stuck = LearnedGrasper.from_pretrained(masks)
+    stuck.reach_off_workspace = False
+    stuck.reset()
+    assert stuck.plan(obs, body) is None  # on the workspace grid the object has no cell

@@ -3,6 +3,8 @@
 It decides PUSH or GRASP itself (the best pixel over both heads), so the agent takes its
 first candidate's action as it comes. A grasp that failed is not repeated at the same cells
 and rotation until a grasp holds or a push is made (``FailedGraspMemory(by_place=True)``).
+An object off the workspace is acted on through the same grid moved over it
+(``MaskSource.view_reaching``); each grid has its own memory, since memories are in cells.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from pathlib import Path
 from declutter.agents.base import Action, Grasper, Observation
 from declutter.agents.graspers.masks import MaskSource
 from declutter.policies.push_grasp.policy import FailedGraspMemory, PushGraspPolicy
+from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
 
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "push_grasp"
 
@@ -21,8 +24,16 @@ class LearnedGrasper(Grasper):
     chooses_push = True
     needs_images = True
 
-    def __init__(self, policy: PushGraspPolicy, masks: MaskSource, keep_clear: bool = True, centre: bool = True):
+    def __init__(
+        self,
+        policy: PushGraspPolicy,
+        masks: MaskSource,
+        keep_clear: bool = True,
+        centre: bool = True,
+        reach_off_workspace: bool = True,
+    ):
         self.policy, self.masks, self.keep_clear, self.centre = policy, masks, keep_clear, centre
+        self.reach_off_workspace = reach_off_workspace
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
 
@@ -33,25 +44,57 @@ class LearnedGrasper(Grasper):
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)
-        self.memory = FailedGraspMemory(self.policy.cfg, by_place=True)
+        self.memories: dict[WorkspaceConfig, FailedGraspMemory] = {}
+        self._last_grid: WorkspaceConfig | None = None  # the grid of the last decision
+
+    @property
+    def memory(self) -> FailedGraspMemory:
+        """The memory of the workspace grid itself."""
+        return self._memory(self.policy.workspace)
+
+    def _memory(self, grid: WorkspaceConfig) -> FailedGraspMemory:
+        if grid not in self.memories:
+            self.memories[grid] = FailedGraspMemory(self.policy.cfg, by_place=True)
+        return self.memories[grid]
 
     def plan(self, obs: Observation, obj, allow_push: bool = True) -> Action | None:
-        view = self.masks.view(obs, obj, self.policy.workspace)
+        home = self.policy.workspace
+        if self.reach_off_workspace:
+            view, grid = self.masks.view_reaching(obs, obj, home)
+        else:
+            view, grid = self.masks.view(obs, obj, home), home
+        self._remember_last(obs, view.height, grid)
         if not view.mask.any():
             return None
-        self.memory.update(view.height, obs.holding, unreachable=obs.last_outcome == "ik_failed")
+        memory = self._memory(grid)
         d = self.policy.decide(
             view.color,
             view.height,
             view.mask,
-            exclude=self.memory.excluded(obj),
+            exclude=memory.excluded(obj),
             keep_clear=self.keep_clear,
             centre=self.centre,
-            failed=self.memory.failed,
+            failed=memory.failed,
+            workspace=None if grid == home else grid,
         )
         if d.primitive == "push" and not allow_push:
             return None
-        self.memory.grasped(obj, d, view.height)
+        memory.grasped(obj, d, view.height)
+        self._last_grid = grid
         self.last = d.to_dict()
         info = {"object": obj, "q": d.q, "rotation": d.rotation}
+        if grid != home:
+            info["grid_centre"] = grid.center
         return Action(d.primitive, d.x, d.y, d.yaw, d.z, info=info)
+
+    def _remember_last(self, obs: Observation, height, grid: WorkspaceConfig) -> None:
+        """Tell the last decision's memory how it went, from a heightmap on its own grid. When
+        one memory forgets (a grasp held, a push changed the scene), all do."""
+        last = self._last_grid
+        if last is None or self._memory(last).pending is None:
+            return
+        if last != grid:
+            height = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, last)[1]
+        if self._memory(last).update(height, obs.holding, unreachable=obs.last_outcome == "ik_failed"):
+            for other in self.memories.values():
+                other.forget()

@@ -13,7 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from declutter.agents.base import Observation
+from declutter.perception.inputs import depth_to_points
 from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, project_label_map
+
+# m: a grid moved to reach an object off the workspace keeps the object this far inside its
+# edge (push starts within 10 cm of it, grasp candidates around it) ...
+MOVED_GRID_INSET = 0.12
+MOVED_GRID_STEP = 0.02  # m: ... and moves in whole steps, so one object keeps one grid
 
 
 @dataclass
@@ -39,6 +45,31 @@ class MaskSource(ABC):
     def view(self, obs: Observation, obj, workspace: WorkspaceConfig) -> TargetView:
         """The current image on the workspace grid with ``obj``'s cells."""
         return target_view(obs, self.image_mask(obs, obj), workspace)
+
+    def view_reaching(self, obs: Observation, obj, workspace: WorkspaceConfig) -> tuple[TargetView, WorkspaceConfig]:
+        """The view of ``obj`` on ``workspace``, or, if the object's pixels lie off it (knocked
+        off the workspace onto the table), on the same grid moved over it: an object pushed off
+        the workspace could otherwise never be picked again (every failure of the learned grasper
+        in rot-clutter-sel, 19 of 36 episodes, left one there). The centre is the median of the
+        object's camera points, so no privileged pose is read."""
+        view = self.view(obs, obj, workspace)
+        xy = self._median_xy(obs, obj)
+        if xy is None:
+            return view, workspace
+        moved = grid_over(workspace, *xy)
+        if moved == workspace:
+            return view, workspace
+        return target_view(obs, self.image_mask(obs, obj), moved), moved
+
+    def _median_xy(self, obs: Observation, obj) -> tuple[float, float] | None:
+        if obs.depth is None:
+            return None
+        pixels = np.flatnonzero(self.image_mask(obs, obj).ravel() & (obs.depth.ravel() > 0))
+        if not len(pixels):
+            return None
+        pts = depth_to_points(obs.depth, obs.intrinsics, obs.extrinsics, pixels=pixels)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        return (float(np.median(pts[:, 0])), float(np.median(pts[:, 1]))) if len(pts) else None
 
     def goal_region(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
         """Heightmap-grid bool footprint of the goal object matched to ``obj``; None if ``obj``
@@ -142,6 +173,20 @@ class SequencerInstanceMasks(MaskSource):
             if (gone & cells & seen).sum() >= share * visible:
                 out.append(int(i))
         return out
+
+
+def grid_over(workspace: WorkspaceConfig, x: float, y: float, inset: float = MOVED_GRID_INSET) -> WorkspaceConfig:
+    """``workspace`` itself if (x, y) lies on it; otherwise the same grid moved, in whole
+    ``MOVED_GRID_STEP`` steps, the least that puts (x, y) ``inset`` inside its edge."""
+    b = workspace.bounds
+    if b[0, 0] <= x <= b[0, 1] and b[1, 0] <= y <= b[1, 1]:
+        return workspace
+    shift = []
+    for v, (lo, hi) in ((x, b[0]), (y, b[1])):
+        need = min(v - (lo + inset), 0.0) + max(v - (hi - inset), 0.0)  # < 0 below, > 0 above
+        shift.append(np.sign(need) * np.ceil(abs(need) / MOVED_GRID_STEP - 1e-9) * MOVED_GRID_STEP)
+    centre = (round(float(workspace.center[0] + shift[0]), 6), round(float(workspace.center[1] + shift[1]), 6))
+    return WorkspaceConfig(center=centre, size=workspace.size, pixel_size=workspace.pixel_size)
 
 
 def target_view(obs: Observation, image_mask: np.ndarray, workspace: WorkspaceConfig) -> TargetView:

@@ -136,6 +136,7 @@ class PushGraspPolicy:
         self._centre: np.ndarray | None = None  # this decision's target cells, if grasps are centred
         self._failed: list[tuple[float, float, float]] = []  # this decision's grasps not to repeat
         self.workspace = workspace or WorkspaceConfig()
+        self._ws = self.workspace  # the grid of this decision's maps
         expected = self.cfg.grid * self.cfg.input_stride
         if self.workspace.shape != (expected, expected):
             raise ValueError(
@@ -145,6 +146,13 @@ class PushGraspPolicy:
     @classmethod
     def from_pretrained(cls, folder: str | Path, workspace: WorkspaceConfig | None = None) -> PushGraspPolicy:
         return cls(PushGraspNet.from_pretrained(folder), workspace)
+
+    def _grid(self, workspace: WorkspaceConfig | None) -> WorkspaceConfig:
+        if workspace is None:
+            return self.workspace
+        if workspace.shape != self.workspace.shape or workspace.pixel_size != self.workspace.pixel_size:
+            raise ValueError(f"a moved grid must keep the policy's cells: {workspace} against {self.workspace}")
+        return workspace
 
     def q_maps(self, color, height, mask) -> torch.Tensor:
         return self.net.q_maps(network_input(color, height, mask, self.cfg))
@@ -161,6 +169,7 @@ class PushGraspPolicy:
         keep_clear: bool = False,
         centre: bool = False,
         failed: list[tuple[float, float, float]] | None = None,
+        workspace: WorkspaceConfig | None = None,
     ) -> Decision:
         """Best masked action; with probability ``epsilon`` (drawn from ``rng``) a random valid one.
 
@@ -171,12 +180,15 @@ class PushGraspPolicy:
         no other standing object is taken (see ``_hits``): training rewards a held target and
         a changed scene, nothing else, so the network does not mind a hand that topples a
         neighbour. ``centre``: a grasp is slid along its closing axis to the middle of the
-        target between the open fingers (``centred_grasp``).
+        target between the open fingers (``centred_grasp``). ``workspace``: the grid these maps
+        cover, if not the policy's own (the same size, moved to reach an object off it; the
+        network is fully convolutional, so only the pixel-to-world geometry changes).
         """
-        self._centre = self.workspace.mask_xy(mask) if centre else None
+        self._ws = self._grid(workspace)
+        self._centre = self._ws.mask_xy(mask) if centre else None
         self._failed = failed or []
         q = self.q_maps(color, height, mask) if q is None else q
-        push_ok, grasp_ok = action_masks(height, mask, self.cfg, self.workspace)
+        push_ok, grasp_ok = action_masks(height, mask, self.cfg, self._ws)
         valid = np.stack([np.broadcast_to(m, q.shape[1:]) for m in (push_ok, grasp_ok)]).copy()
         if exclude is not None and (valid & ~exclude).any():
             valid &= ~exclude
@@ -206,7 +218,7 @@ class PushGraspPolicy:
             head, rot, row, col = (int(v) for v in np.unravel_index(int(index), scores.shape))
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
             if points is None:
-                points = standing_points(height, self.workspace, d.x, d.y, radius=0.35, exclude=mask)
+                points = standing_points(height, self._ws, d.x, d.y, radius=0.35, exclude=mask)
             if not self._repeats(d) and not self._hits(points, d) and not self._too_wide(d):
                 return d
         head, rot, row, col = (int(v) for v in best)
@@ -218,7 +230,7 @@ class PushGraspPolicy:
         maps cells along the closing axis onto one grasp, which excluding cells cannot stop."""
         if d.primitive != "grasp" or not self._failed:
             return False
-        near = EXCLUDE_RADIUS * self.workspace.pixel_size * self.cfg.input_stride
+        near = EXCLUDE_RADIUS * self._ws.pixel_size * self.cfg.input_stride
         step = 2 * math.pi / self.cfg.rotations + 1e-6
         return any(
             math.hypot(d.x - x, d.y - y) <= near and abs(math.remainder(d.yaw - yaw, math.pi)) <= step
@@ -258,7 +270,7 @@ class PushGraspPolicy:
         )
 
     def _decision(self, head, rot, row, col, q, height, mask, explored) -> Decision:
-        x, y = cell_to_world(row, col, self.workspace, self.cfg.input_stride)
+        x, y = cell_to_world(row, col, self._ws, self.cfg.input_stride)
         yaw = self.cfg.angle(rot)
         z = None
         if head == 1:
@@ -268,7 +280,7 @@ class PushGraspPolicy:
         return Decision("grasp" if head == 1 else "push", rot, row, col, q, x, y, yaw, z, explored)
 
     def _target_top(self, height: np.ndarray, mask: np.ndarray, x: float, y: float) -> float:
-        ws = self.workspace
+        ws = self._ws
         r0, c0 = ws.to_pixel(x, y)
         k = int(round(GRASP_TOP_RADIUS / ws.pixel_size))
         win = (slice(max(r0 - k, 0), r0 + k + 1), slice(max(c0 - k, 0), c0 + k + 1))
@@ -309,44 +321,46 @@ class FailedGraspMemory:
     def grasped(self, obj, d: Decision, height: np.ndarray) -> None:
         self.pending = (obj, d, height) if d.primitive == "grasp" or self.by_place else None
 
-    def update(self, height: np.ndarray, holding: bool, unreachable: bool = False) -> None:
+    def update(self, height: np.ndarray, holding: bool, unreachable: bool = False) -> bool:
         """Called with the next heightmap: did the last grasp fail (and what to remember)?
         ``unreachable``: the arm could not reach it at that rotation, so that rotation and its
         neighbours are not tried anywhere near it either (by place): the Q-network's next pick
-        was the same rotation a few cells on, out of reach again."""
+        was the same rotation a few cells on, out of reach again. Returns whether it forgot
+        everything (a grasp held, a push changed the scene)."""
         if self.pending is None:
-            return
+            return False
         obj, d, before = self.pending
         self.pending = None
         if holding:
-            return
+            return False
         cfg = self.cfg
         changed = int((np.abs(height - before) > CHANGED_HEIGHT).sum()) > CHANGED_CELLS
         window = _window(d, EXCLUDE_RADIUS)
         if d.primitive == "push":  # by place only: a push that changed nothing (out of reach)
             if changed:
                 self.forget()
-            else:
-                self._mask(None)[(0, d.rotation, *window)] = True
-            return
+                return True
+            self._mask(None)[(0, d.rotation, *window)] = True
+            return False
         if self.by_place:
             standing = pooled(height > CHANGED_HEIGHT, cfg.input_stride)
             if not standing[_window(d, 1)].any():
                 self.forget()  # the object left with the hand: the grasp held
-                return
+                return True
             obj, turns = None, (-1, 0, 1)
             if unreachable:
                 window = _window(d, UNREACHABLE_RADIUS)
             self.failed.append((d.x, d.y, d.yaw))
         elif changed:
             self.exclude.pop(obj, None)  # the scene moved: every grasp is worth a new look
-            return
+            return False
         else:
             turns = (0,)
         ex = self._mask(obj)
         for k in turns:
             for rot in (d.rotation + k, d.rotation + k + cfg.rotations // 2):
                 ex[(1, rot % cfg.rotations, *window)] = True
+        return False
 
     def forget(self) -> None:
         self.exclude.clear()
