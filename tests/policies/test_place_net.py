@@ -227,3 +227,22 @@ def test_a_buffer_the_arm_could_not_reach_is_not_chosen_again():
     assert math.hypot(second.x - first.x, second.y - first.y) >= AVOID_BUFFER_M
     everywhere = [(x, y) for x in np.arange(0.2, 0.8, 0.04) for y in np.arange(-0.3, 0.3, 0.04)]
     assert policy.decide_buffer(view, grasp, 0.0, now, goal_h, avoid=everywhere).to == "bin"
+
+
+def test_a_stray_seen_on_a_moved_grid_is_brought_back_to_the_nearest_free_spot_on_the_workspace():
+    from declutter.agents.graspers.masks import TargetView, grid_over
+
+    color, height, mask, goal_h = _block_scene()
+    policy = PlacePolicy(_tiny_net())
+    ws = policy.workspace
+    moved = grid_over(ws, 0.5, -0.33)  # the block lies off the workspace, at y = -0.33
+    r0, c0 = moved.to_pixel(0.5, -0.33)
+    stray = np.zeros_like(height)
+    stray[r0 - 10 : r0 + 10, c0 - 20 : c0 + 20] = 0.04
+    view = TargetView(color, stray, stray > 0.01)
+    anchor = moved.mask_xy(view.mask).mean(axis=0)
+    d = policy.decide_buffer(view, anchor, 0.0, np.zeros_like(height), goal_h, anchor, view_grid=moved)
+    assert d.to == "buffer" and d.yaw == 0.0
+    b = ws.bounds
+    # Whole on the workspace (the block is 8 cm along y) and as near to where it lay as that allows.
+    assert abs(d.x - 0.5) < 0.01 and b[1, 0] + 0.04 <= d.y < b[1, 0] + 0.07

@@ -6,7 +6,7 @@ import torch
 from torch.nn import functional as F
 
 from declutter.policies.push_grasp import PushGraspConfig, PushGraspNet
-from declutter.policies.push_grasp.inputs import HeightmapError, network_input
+from declutter.policies.push_grasp.inputs import HeightmapError, cell_to_world, network_input
 from declutter.policies.push_grasp.modeling import rotation_grid
 from declutter.policies.push_grasp.policy import PushGraspPolicy, action_masks
 from declutter.simulation.heightmap import WorkspaceConfig
@@ -212,3 +212,43 @@ def test_a_target_as_wide_as_the_open_hand_is_not_grasped_that_way_round():
     assert policy.decide(color, height, cube, q=q, keep_clear=True).rotation == 0  # without centring: not measured
     d = policy.decide(color, height, cube, q=q, keep_clear=True, centre=True)
     assert d.primitive == "grasp" and d.rotation == 2
+
+
+def test_pushes_from_a_grid_moved_off_the_workspace_end_on_it():
+    from declutter.agents.graspers.masks import grid_over
+    from declutter.policies.push_grasp.policy import PUSH_END_MARGIN
+    from declutter.simulation.primitives import PUSH_LENGTH
+
+    cfg = PushGraspConfig(trunk="tiny")
+    home = WorkspaceConfig()
+    moved = grid_over(home, 0.5, -0.33)
+    height = np.zeros((256, 256), np.float32)
+    mask = np.zeros((256, 256), bool)
+    r, c = moved.to_pixel(0.5, -0.33)
+    mask[r - 5 : r + 5, c - 5 : c + 5] = True
+    height[mask] = 0.05
+    push, _ = action_masks(height, mask, cfg, moved, home)
+    assert push.any()
+    step = moved.pixel_size * cfg.input_stride
+    for k, row, col in np.argwhere(push):
+        x, y = cell_to_world(row, col, moved, cfg.input_stride)
+        a = cfg.angle(k)
+        ex, ey = x + PUSH_LENGTH * np.cos(a), y + PUSH_LENGTH * np.sin(a)
+        b = home.bounds
+        assert b[0, 0] + PUSH_END_MARGIN - step <= ex <= b[0, 1] - PUSH_END_MARGIN + step
+        assert b[1, 0] + PUSH_END_MARGIN - step <= ey <= b[1, 1] - PUSH_END_MARGIN + step
+    on_moved_only, _ = action_masks(height, mask, cfg, moved)
+    assert on_moved_only.sum() > push.sum()  # without ``home`` some pushes head off the workspace
+
+
+def test_an_unreachable_grasp_is_remembered_even_over_an_object_too_low_to_stand_out():
+    from declutter.policies.push_grasp.policy import Decision, FailedGraspMemory
+
+    memory = FailedGraspMemory(PushGraspConfig(trunk="tiny"), by_place=True)
+    flat = np.zeros((256, 256), np.float32)  # nothing stands out where the grasp was
+    grasp = Decision("grasp", 3, 45, 45, 1.0, 0.0, 0.0, 0.0, 0.05)
+    memory.grasped(7, grasp, flat)
+    assert not memory.update(flat, holding=False, unreachable=True)
+    assert memory.excluded(7)[1, 3, 45, 45] and memory.failed
+    memory.grasped(7, grasp, flat)
+    assert memory.update(flat, holding=False)  # reached, and gone: it held

@@ -19,6 +19,9 @@ class Segmenter(ABC):
     # Whether one instance may hold two touching objects (the sequencer then splits a placed
     # instance's spill off); the simulator's masks never do.
     may_merge_objects = True
+    # Instances of the last current image that lie off the workspace but within the arm's reach
+    # (ids 0..m-1, -1 elsewhere; see ``inputs.split_by_workspace``), for a segmenter that keeps them.
+    last_strays: np.ndarray | None = None
 
     def reset(self, ground_truth=None) -> None:
         """Start of an episode; oracle segmenters get ground truth here."""
@@ -83,22 +86,27 @@ class ImageSegmenter(Segmenter):
 
     def reset(self, ground_truth=None) -> None:
         self._goal = (None, None)
+        self.last_strays = None
 
     @abstractmethod
     def segment_image(self, rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, extrinsics) -> np.ndarray:
         """(H, W) int32 instance ids, -1 for background."""
 
     def segment(self, rgb, depth, intrinsics, extrinsics) -> np.ndarray:
-        from declutter.perception.inputs import check_rgbd, keep_in_workspace
+        return self._split(rgb, depth, intrinsics, extrinsics)[0]
+
+    def _split(self, rgb, depth, intrinsics, extrinsics) -> tuple[np.ndarray, np.ndarray]:
+        from declutter.perception.inputs import check_rgbd, split_by_workspace
 
         rgb, depth = check_rgbd(rgb, depth)
         labels = self.segment_image(rgb, depth, intrinsics, extrinsics)
-        return keep_in_workspace(labels, depth, intrinsics, extrinsics, self.bounds)
+        return split_by_workspace(labels, depth, intrinsics, extrinsics, self.bounds)
 
     def segment_current(self, obs: Observation) -> np.ndarray:
         if obs.rgb is None or obs.depth is None:
             raise ValueError("this observation carries no current image to segment")
-        return self.segment(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics)
+        labels, self.last_strays = self._split(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics)
+        return labels
 
     def segment_goal(self, obs: Observation) -> np.ndarray:
         key = hash(obs.goal_depth.tobytes())

@@ -80,12 +80,49 @@ def keep_in_workspace(
 ) -> np.ndarray:
     """Labels with every instance whose median point lies off the workspace (in the bin, on the
     robot) removed, and the rest renumbered 0..n-1 in order of appearance."""
+    return split_by_workspace(labels, depth, intrinsics, extrinsics, bounds, margin)[0]
+
+
+# Where an object knocked off the workspace can still be picked up from (x, y ranges, m): the
+# Panda's top-down reach on the table, measured with ``Panda.reachable`` on a 5 cm grid, less
+# the bin (whose box is left out below). A median point higher than STRAY_MAX_Z is no object on
+# the table (the arm reaching over it).
+STRAY_REACH = ((0.16, 0.74), (-0.42, 0.42))
+STRAY_BIN = ((0.26, 0.62), (0.30, 0.60))
+STRAY_MAX_Z = 0.20
+STRAY_MIN_PIXELS = 150
+
+
+def split_by_workspace(
+    labels: np.ndarray,
+    depth: np.ndarray,
+    intrinsics: np.ndarray,
+    extrinsics: np.ndarray,
+    bounds: np.ndarray,
+    margin=0.02,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(on the workspace, strays): instances whose median point lies on the workspace, renumbered
+    0..n-1 in order of appearance; and, numbered the same way, those off it that lie on the
+    table within the arm's reach (``STRAY_REACH``), not in the bin and not on the robot."""
     remap = np.full(int(labels.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
-    k = 0
+    stray = remap.copy()
+    k = m = 0
+    (rx0, rx1), (ry0, ry1) = STRAY_REACH
+    (bx0, bx1), (by0, by1) = STRAY_BIN
     for i, pixels in pixels_by_instance(np.where(depth > 0, labels, -1)).items():
         pts = depth_to_points(depth, intrinsics, extrinsics, pixels=pixels)  # its readings only
         x, y = np.median(pts[:, 0]), np.median(pts[:, 1])
         if bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin:
             remap[i + 1] = k
             k += 1
-    return remap[np.maximum(labels, -1) + 1]  # any negative label is background
+        elif (
+            rx0 <= x <= rx1
+            and ry0 <= y <= ry1
+            and not (bx0 <= x <= bx1 and by0 <= y <= by1)
+            and 0.0 < np.median(pts[:, 2]) < STRAY_MAX_Z
+            and len(pixels) >= STRAY_MIN_PIXELS
+        ):
+            stray[i + 1] = m
+            m += 1
+    index = np.maximum(labels, -1) + 1  # any negative label is background
+    return remap[index], stray[index]

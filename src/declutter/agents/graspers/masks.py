@@ -20,6 +20,7 @@ from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, p
 # edge (push starts within 10 cm of it, grasp candidates around it) ...
 MOVED_GRID_INSET = 0.12
 MOVED_GRID_STEP = 0.02  # m: ... and moves in whole steps, so one object keeps one grid
+STRAY_BASE = 10_000  # a graph sequencer names stray k (``Segmenter.last_strays``) STRAY_BASE + k
 
 
 @dataclass
@@ -81,6 +82,11 @@ class MaskSource(ABC):
         it; None where it has no estimate."""
         return None
 
+    def off_workspace(self, obs: Observation, obj) -> bool:
+        """Whether ``obj`` is a stray: an object seen off the workspace, which perception has not
+        matched (it comes back onto the workspace first). False where masks are bodies."""
+        return False
+
     def may_be_target(self, obs: Observation, obj) -> bool:
         """Whether ``obj``, paired with no goal object, may yet be one (see
         ``PerceivedScene.may_be_target``); False where pairing is certain."""
@@ -128,6 +134,8 @@ class SequencerInstanceMasks(MaskSource):
         return self.sequencer.uses_ground_truth
 
     def image_mask(self, obs: Observation, obj) -> np.ndarray:
+        if self.off_workspace(obs, obj):
+            return self.sequencer.last_strays == obj - STRAY_BASE
         labels = self.sequencer.last_image_labels
         if labels is None:
             raise RuntimeError("the sequencer has not segmented this frame yet")
@@ -153,6 +161,9 @@ class SequencerInstanceMasks(MaskSource):
         if scene is None or rotations is None or scene.match.get(obj) is None:
             return None
         return rotations({obj: scene.match[obj]}).get(obj)
+
+    def off_workspace(self, obs: Observation, obj) -> bool:
+        return obj >= STRAY_BASE and self.sequencer.last_strays is not None
 
     def may_be_target(self, obs: Observation, obj) -> bool:
         scene = self.sequencer.last_scene

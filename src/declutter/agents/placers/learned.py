@@ -69,6 +69,7 @@ class LearnedPlacer(Placer):
         self._goal: tuple | None = None
         self._region, self._matched, self._turn_prior, self._maybe = None, True, None, False
         self._obj, self._lift_checked = None, True
+        self._stray: tuple | None = None  # (grid, workspace heightmap) of an object picked up off it
         self._tries = 0
         self._failed_turns: list[float] = []
         self._failed_buffers: list[tuple[float, float]] = []
@@ -82,6 +83,9 @@ class LearnedPlacer(Placer):
         round (the fingers cannot tell), so that the turn the matcher expects at the goal is
         one the wrist can make (``grasp_yaw_for_turn``)."""
         ws = self.policy.workspace
+        if self.masks.off_workspace(obs, obj):  # unmatched: it goes back onto the workspace first
+            return self._observe_stray(obs, obj, action)
+        self._stray = None
         self._region = self.masks.goal_region(obs, obj, ws) if self.use_matching else None
         self._matched = self._region is not None or not self.use_matching
         self._turn_prior = self.masks.goal_turn(obs, obj) if self.use_matching and self._matched else None
@@ -95,6 +99,44 @@ class LearnedPlacer(Placer):
         self._failed_turns: list[float] = []
         self._failed_buffers: list[tuple[float, float]] = []
         return action
+
+    def _observe_stray(self, obs: Observation, obj, action: Action) -> Action:
+        """An object picked up off the workspace: its view on the grid moved over it, and the
+        workspace as it is (no goal is known for it until it is back)."""
+        view, grid = self.masks.view_reaching(obs, obj, self.policy.workspace)
+        home = self.masks.view(obs, obj, self.policy.workspace).height
+        self._stray = (grid, home)
+        self._region, self._matched, self._turn_prior, self._maybe = None, False, None, False
+        self._grasp = (view, action)
+        self._obj, self._lift_checked, self.last_lifted = obj, True, []
+        self._tries = 0
+        self._failed_turns, self._failed_buffers = [], []
+        return action
+
+    def _bring_back(self, obs: Observation) -> Action:
+        """The free spot on the workspace, off every goal, nearest to where the stray lay."""
+        (view, grasp), (grid, home) = self._grasp, self._stray
+        if self._tries and obs.last_outcome == "ik_failed":
+            self._failed_buffers.append((self.last["x"], self.last["y"]))
+        self._tries += 1
+        if self._tries > 3:
+            return Action("place_in_bin", info={"why": "place failed three times"})
+        _, goal_height = self._goal_view(obs)
+        anchor = grasp_point(view.mask, grid) if view.mask.any() else None
+        d = self.policy.decide_buffer(
+            view,
+            (grasp.x, grasp.y),
+            normalize_grasp_yaw(grasp.yaw),
+            home,
+            goal_height,
+            anchor,
+            self._failed_buffers,
+            view_grid=grid,
+        )
+        self.last = d.to_dict()
+        if d.to == "bin":
+            return Action("place_in_bin", info={"why": "no free spot to bring a stray back to"})
+        return Action("place", d.x, d.y, d.yaw, z=d.lift, info={"to": "back", "turn": 0.0})
 
     def _goal_view(self, obs: Observation):
         if self._goal is None or self._goal[0] is not obs.goal_depth:
@@ -136,6 +178,8 @@ class LearnedPlacer(Placer):
     def plan(self, obs: Observation) -> Action:
         if self._grasp is None or obs.rgb is None:
             return Action("place_in_bin", info={"why": "no grasp view"})
+        if self._stray is not None:
+            return self._bring_back(obs)
         if not self._lift_checked and self.use_matching and not self._matched:
             self._adopt_lifted(obs)
         view, grasp = self._grasp

@@ -15,10 +15,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from declutter.agents.base import Observation, Sequencer
+from declutter.agents.graspers.masks import STRAY_BASE
 from declutter.graphs.ged import graph_edit_distance
 from declutter.graphs.perceived import SETTLE_VISITS, PerceivedScene, near_goal, perceive
 from declutter.graphs.scene_graph import GraphConfig, SceneGraph
-from declutter.perception.base import Matcher, Segmenter
+from declutter.perception.base import Matcher, Segmenter, instance_ids
 from declutter.simulation.heightmap import WorkspaceConfig
 
 
@@ -80,6 +81,7 @@ class GraphSequencer(Sequencer):
         self._goal_cache: tuple = (None, None)
         self.last_image_labels: np.ndarray | None = None  # the current image's segmentation, last decision
         self.last_scene: PerceivedScene | None = None  # what the last decision perceived (match included)
+        self.last_strays: np.ndarray | None = None  # the segmenter's strays of that frame
         self._perceive_cache: dict = {}
         self._goal_visits: dict[int, int] = {}  # goal id -> pick-ups from near it (SETTLE_VISITS)
 
@@ -96,6 +98,11 @@ class GraphSequencer(Sequencer):
         self.last_image_labels, self.last_scene = scene.image_labels, scene
         ranked = self.rank(scene)
         self._count_visit(scene, ranked)
+        # Objects seen off the workspace within reach come last: nothing on the workspace is left
+        # to move when a grasper reaches them, and the placer brings them back onto it.
+        self.last_strays = self.segmenter.last_strays
+        if self.last_strays is not None:
+            ranked = ranked + [STRAY_BASE + k for k in instance_ids(self.last_strays)]
         return ranked
 
     def _count_visit(self, scene: PerceivedScene, ranked: list[int]) -> None:

@@ -130,8 +130,10 @@ class PlacePolicy:
     def from_pretrained(cls, folder: str | Path, workspace: WorkspaceConfig | None = None) -> PlacePolicy:
         return cls(PlaceNet.from_pretrained(folder), workspace)
 
-    def cell(self, x: float, y: float) -> tuple[int, int]:
-        b, step = self.workspace.bounds, self.workspace.pixel_size * self.cfg.input_stride
+    def cell(self, x: float, y: float, grid: WorkspaceConfig | None = None) -> tuple[int, int]:
+        """Network cell of (x, y) on the workspace (or on ``grid``, a moved copy), clipped to it."""
+        ws = grid or self.workspace
+        b, step = ws.bounds, ws.pixel_size * self.cfg.input_stride
         n = self.cfg.grid - 1
         return int(np.clip((x - b[0, 0]) // step, 0, n)), int(np.clip((y - b[1, 0]) // step, 0, n))
 
@@ -314,13 +316,16 @@ class PlacePolicy:
         goal_height: np.ndarray,
         anchor_xy=None,
         avoid: tuple | list = (),
+        view_grid: WorkspaceConfig | None = None,
     ):
         """A buffer place for the object seen in ``view`` (colour, height, mask at grasp time),
         at least ``AVOID_BUFFER_M`` from each (x, y) in ``avoid`` (buffer places the arm could
-        not reach: the nearest free spot was tried three times over, then the target binned)."""
+        not reach: the nearest free spot was tried three times over, then the target binned).
+        ``view_grid``: the grid ``view`` is on, if not the workspace (an object picked up off
+        it: the buffer on the workspace nearest to where it lay brings it back)."""
         grasp_xy = np.asarray(grasp_xy, dtype=float)
         anchor = grasp_xy if anchor_xy is None else np.asarray(anchor_xy, dtype=float)
-        row, col = self.cell(*anchor)
+        row, col = self.cell(*anchor, grid=view_grid)
         current = current_input(view.color, view.height, view.mask, self.cfg)
         footprint = self._footprints(current, row, col, torch.zeros(1))
         goal_occupied = pooled(goal_height > OCCUPIED_HEIGHT, self.cfg.input_stride)

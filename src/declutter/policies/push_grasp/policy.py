@@ -101,13 +101,16 @@ def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
 _PUSH_ENDS: dict = {}
 
 
-def _push_ends_inside(cfg: PushGraspConfig, cell: float) -> np.ndarray:
+def _push_ends_inside(cfg: PushGraspConfig, cell: float, offset: tuple[int, int] = (0, 0)) -> np.ndarray:
     """(rotations, grid, grid): pushes from each cell along each rotation that end at least
-    ``PUSH_END_MARGIN`` inside the workspace (a push towards the edge shoves objects off it)."""
-    key = (cfg.grid, cfg.rotations, cell)
+    ``PUSH_END_MARGIN`` inside the workspace (a push towards the edge shoves objects off it).
+    ``offset``: the grid's first cell on the workspace's grid (rows, columns), for a grid moved
+    off it, whose pushes then end on the workspace: they bring a stray back."""
+    key = (cfg.grid, cfg.rotations, cell, offset)
     if key not in _PUSH_ENDS:
         g, m = cfg.grid, PUSH_END_MARGIN / cell
-        rows, cols = np.arange(g)[:, None] + 0.5, np.arange(g)[None, :] + 0.5
+        rows = np.arange(g)[:, None] + 0.5 + offset[0]
+        cols = np.arange(g)[None, :] + 0.5 + offset[1]
         out = []
         for k in range(cfg.rotations):
             a = cfg.angle(k)
@@ -117,14 +120,24 @@ def _push_ends_inside(cfg: PushGraspConfig, cell: float) -> np.ndarray:
     return _PUSH_ENDS[key]
 
 
-def action_masks(height: np.ndarray, mask: np.ndarray, cfg: PushGraspConfig, workspace: WorkspaceConfig):
-    """Where each primitive may start: push (rotations, grid, grid), grasp (grid, grid)."""
+def action_masks(
+    height: np.ndarray,
+    mask: np.ndarray,
+    cfg: PushGraspConfig,
+    workspace: WorkspaceConfig,
+    home: WorkspaceConfig | None = None,
+):
+    """Where each primitive may start: push (rotations, grid, grid), grasp (grid, grid).
+    ``home``: the workspace, when ``workspace`` is the same grid moved off it (pushes end on it)."""
     s = cfg.input_stride
     cell = workspace.pixel_size * s
+    offset = (0, 0)
+    if home is not None:
+        offset = tuple(int(round(v)) for v in (workspace.bounds[:, 0] - home.bounds[:, 0]) / cell)
     grasp = pooled(mask, s)
     blocked = _dilate(pooled(height > PUSH_START_MAX_HEIGHT, s), int(round(FINGER_FOOTPRINT / cell)))
     near = _dilate(grasp, int(round(PUSH_REACH / cell)))
-    return (near & ~blocked)[None] & _push_ends_inside(cfg, cell), grasp
+    return (near & ~blocked)[None] & _push_ends_inside(cfg, cell, offset), grasp
 
 
 class PushGraspPolicy:
@@ -188,7 +201,9 @@ class PushGraspPolicy:
         self._centre = self._ws.mask_xy(mask) if centre else None
         self._failed = failed or []
         q = self.q_maps(color, height, mask) if q is None else q
-        push_ok, grasp_ok = action_masks(height, mask, self.cfg, self._ws)
+        push_ok, grasp_ok = action_masks(
+            height, mask, self.cfg, self._ws, None if workspace is None else self.workspace
+        )
         valid = np.stack([np.broadcast_to(m, q.shape[1:]) for m in (push_ok, grasp_ok)]).copy()
         if exclude is not None and (valid & ~exclude).any():
             valid &= ~exclude
@@ -344,9 +359,9 @@ class FailedGraspMemory:
             return False
         if self.by_place:
             standing = pooled(height > CHANGED_HEIGHT, cfg.input_stride)
-            if not standing[_window(d, 1)].any():
-                self.forget()  # the object left with the hand: the grasp held
-                return True
+            if not unreachable and not standing[_window(d, 1)].any():
+                self.forget()  # the object left with the hand: the grasp held (one out of reach never did:
+                return True  # a phantom instance too low to stand out was tried 25 times running)
             obj, turns = None, (-1, 0, 1)
             if unreachable:
                 window = _window(d, UNREACHABLE_RADIUS)
