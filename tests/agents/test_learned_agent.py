@@ -155,3 +155,42 @@ def test_the_no_graph_baseline_sequencer_is_not_reported_as_ground_truth():
     parts = describe_parts("learned", sequencer="none", segmenter="geometric", grasper="heuristic")
     assert parts["sequencer"] == "none" and parts["ground_truth"] == []
     assert describe_parts("oracle")["ground_truth"] == ["grasper", "matcher", "placer", "segmenter", "sequencer"]
+
+
+def test_an_object_knocked_off_the_workspace_is_brought_back_then_placed(world):
+    # The can's goal is on the workspace; it lies off it, on the table, within reach. Perception
+    # keeps it as a stray, the shipped grasper picks it up through a grid moved over it, and the
+    # placer sets it down on the workspace, where it is matched like any other object.
+    from declutter.agents.base import Observation
+    from declutter.agents.graspers.masks import STRAY_BASE
+    from declutter.evaluation.episode import execute
+    from declutter.simulation.primitives import Primitives
+
+    (can,) = _models("005_tomato_soup_can")
+    other = World()
+    try:
+        other.add_object(can, 0.55, 0.1, 0.0)
+        other.settle()
+        goal = other.render()
+    finally:
+        other.close()
+    body = world.add_object(can, 0.5, -0.33, 0.0)
+    world.settle()
+    assert not world.in_workspace(body)
+    agent, prim = make_agent("learned"), Primitives(world)
+    agent.reset(None)
+    steps = []
+    for step in range(8):
+        image = world.render()
+        obs = Observation(
+            image.rgb, image.depth, goal.rgb, goal.depth, image.intrinsics, image.extrinsics, prim.holding(), step
+        )
+        action = agent.act(obs)
+        steps.append((action.primitive, action.info.get("object"), action.info.get("to")))
+        if action.primitive == "done":
+            break
+        execute(prim, action)
+        if action.info.get("to") == "back":
+            break
+    assert any(p == "grasp" and o is not None and o >= STRAY_BASE for p, o, _ in steps), steps
+    assert ("place", None, "back") in steps and world.in_workspace(body), steps

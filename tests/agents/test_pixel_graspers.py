@@ -109,3 +109,16 @@ def test_learned_grasper_picks_an_object_off_the_workspace(world):
     stuck.reach_off_workspace = False
     stuck.reset()
     assert stuck.plan(obs, body) is None  # on the workspace grid the object has no cell
+
+
+def test_heuristic_grasper_reaches_an_object_off_the_workspace(world):
+    model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
+    body = world.add_object(model, 0.5, -0.34, 0.0)
+    world.settle()
+    masks = _SimulatorMask()
+    grasper = HeuristicGrasper(masks)
+    grasper.reset()
+    action = grasper.plan(_observe(world, masks), body)
+    pos = world.pose(body)[0]
+    assert action.primitive == "grasp" and np.hypot(action.x - pos[0], action.y - pos[1]) < 0.05
+    assert execute(Primitives(world), action).success and world.pose(body)[0][2] > 0.15

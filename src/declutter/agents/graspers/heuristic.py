@@ -4,6 +4,8 @@ It closes the fingers across the mask's minor axis (and a few yaws and offsets a
 at a height set by the target's top, and takes the first grasp whose finger pads and hand
 would touch nothing standing higher than the fingertips; when none is free, it pushes the
 target away from the mass of its neighbours. No learning and no ground truth beyond the mask.
+An object off the workspace is seen on the same grid moved over it, as the learned grasper
+sees it (``MaskSource.view_reaching``); pushes always end on the workspace.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ class HeuristicGrasper(Grasper):
     def __init__(self, masks: MaskSource, workspace: WorkspaceConfig | None = None):
         self.masks = masks
         self.workspace = workspace or WorkspaceConfig()
+        self._grid = self.workspace  # the grid of this decision's view
         self.uses_ground_truth = masks.uses_ground_truth
 
     def reset(self, ground_truth=None) -> None:
@@ -41,7 +44,7 @@ class HeuristicGrasper(Grasper):
         self._tries: dict = {}
 
     def plan(self, obs: Observation, obj, allow_push: bool = True) -> Action | None:
-        view = self.masks.view(obs, obj, self.workspace)
+        view, self._grid = self.masks.view_reaching(obs, obj, self.workspace)
         if not view.mask.any():
             return None
         xy = self._cells_xy(view.mask)
@@ -60,11 +63,11 @@ class HeuristicGrasper(Grasper):
 
     # ------------------------------------------------------------------ geometry
     def _cells_xy(self, mask: np.ndarray) -> np.ndarray:
-        return self.workspace.mask_xy(mask)
+        return self._grid.mask_xy(mask)
 
     def _all_xyz(self, height: np.ndarray, above: float) -> np.ndarray:
         rows, cols = np.nonzero(height > above)
-        return np.stack([*self.workspace.to_world(rows, cols), height[rows, cols]], axis=1)
+        return np.stack([*self._grid.to_world(rows, cols), height[rows, cols]], axis=1)
 
     def _grasps(self, view, xy: np.ndarray) -> list[tuple[float, float, float, float]]:
         """Collision-free (x, y, yaw, z) grasps, best first."""
@@ -114,6 +117,7 @@ class HeuristicGrasper(Grasper):
         base = math.atan2(away[1], away[0])
         yaws = sorted((k * math.pi / 8 for k in range(16)), key=lambda a: abs(math.remainder(a - base, 2 * math.pi)))
         b, s = self.workspace.bounds, self.workspace.pixel_size
+        g = self._grid.bounds  # the view's grid
         free = []
         for yaw in yaws:
             dvec = np.array([math.cos(yaw), math.sin(yaw)])
@@ -121,7 +125,7 @@ class HeuristicGrasper(Grasper):
             end = center + (PUSH_LENGTH - 0.025) * dvec
             if not (b[0, 0] + 0.03 < end[0] < b[0, 1] - 0.03 and b[1, 0] + 0.03 < end[1] < b[1, 1] - 0.03):
                 continue
-            r, c = int((start[0] - b[0, 0]) / s), int((start[1] - b[1, 0]) / s)
+            r, c = int((start[0] - g[0, 0]) / s), int((start[1] - g[1, 0]) / s)
             k = int(0.012 / s)
             win = view.height[max(r - k, 0) : r + k + 1, max(c - k, 0) : c + k + 1]
             if win.size and float(win.max()) < PUSH_START_MAX_HEIGHT:
