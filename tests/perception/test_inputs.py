@@ -48,7 +48,7 @@ def test_depth_noise_is_seeded_and_drops_edges():
 
 
 def test_instances_off_the_workspace_are_dropped_and_the_rest_renumbered():
-    from declutter.perception.inputs import keep_in_workspace
+    from declutter.perception.inputs import split_by_workspace
 
     cam = CameraConfig()
     ext = look_at(cam.position, cam.target, cam.up)
@@ -69,7 +69,7 @@ def test_instances_off_the_workspace_are_dropped_and_the_rest_renumbered():
         for i in (2, 4, 9)
     }
     assert inside == {2: False, 4: True, 9: True}
-    out = keep_in_workspace(labels, depth, cam.intrinsics, ext, bounds)
+    out = split_by_workspace(labels, depth, cam.intrinsics, ext, bounds)[0]
     assert out.dtype == np.int32
     assert (out[labels == 4] == 0).all() and (out[labels == 9] == 1).all()  # in id order
     assert (out[(labels == 2) | (labels == 7) | (labels == -1)] == -1).all()

@@ -70,19 +70,6 @@ def network_input(rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, ex
     return np.concatenate([colour, height[None], valid[None].astype(np.float32)], axis=0).astype(np.float32)
 
 
-def keep_in_workspace(
-    labels: np.ndarray,
-    depth: np.ndarray,
-    intrinsics: np.ndarray,
-    extrinsics: np.ndarray,
-    bounds: np.ndarray,
-    margin=0.02,
-) -> np.ndarray:
-    """Labels with every instance whose median point lies off the workspace (in the bin, on the
-    robot) removed, and the rest renumbered 0..n-1 in order of appearance."""
-    return split_by_workspace(labels, depth, intrinsics, extrinsics, bounds, margin)[0]
-
-
 # Where an object knocked off the workspace can still be picked up from (x, y ranges, m): the
 # Panda's top-down reach on the table, measured with ``Panda.reachable`` on a 5 cm grid, less
 # the bin (whose box is left out below). A median point higher than STRAY_MAX_Z is no object on
@@ -99,11 +86,13 @@ def split_by_workspace(
     intrinsics: np.ndarray,
     extrinsics: np.ndarray,
     bounds: np.ndarray,
-    margin=0.02,
+    margin: float = 0.02,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(on the workspace, strays): instances whose median point lies on the workspace, renumbered
-    0..n-1 in order of appearance; and, numbered the same way, those off it that lie on the
-    table within the arm's reach (``STRAY_REACH``), not in the bin and not on the robot."""
+    """(on the workspace, strays): instances whose median point lies on the workspace (widened by
+    ``margin``: the camera sees an object's near side, so a goal object at the edge may have
+    its median just beyond it), renumbered 0..n-1 in order of appearance; and, numbered the
+    same way, those off it that lie on the table within the arm's reach (``STRAY_REACH``), not
+    in the bin and not on the robot."""
     remap = np.full(int(labels.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
     stray = remap.copy()
     k = m = 0
