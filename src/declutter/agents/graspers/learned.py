@@ -47,11 +47,6 @@ class LearnedGrasper(Grasper):
         self.memories: dict[WorkspaceConfig, FailedGraspMemory] = {}
         self._last_grid: WorkspaceConfig | None = None  # the grid of the last decision
 
-    @property
-    def memory(self) -> FailedGraspMemory:
-        """The memory of the workspace grid itself."""
-        return self._memory(self.policy.workspace)
-
     def _memory(self, grid: WorkspaceConfig) -> FailedGraspMemory:
         if grid not in self.memories:
             self.memories[grid] = FailedGraspMemory(self.policy.cfg, by_place=True)

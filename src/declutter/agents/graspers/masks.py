@@ -50,9 +50,10 @@ class MaskSource(ABC):
     def view_reaching(self, obs: Observation, obj, workspace: WorkspaceConfig) -> tuple[TargetView, WorkspaceConfig]:
         """The view of ``obj`` on ``workspace``, or, if the object's pixels lie off it (knocked
         off the workspace onto the table), on the same grid moved over it: an object pushed off
-        the workspace could otherwise never be picked again (every failure of the learned grasper
-        in rot-clutter-sel, 19 of 36 episodes, left one there). The centre is the median of the
-        object's camera points, so no privileged pose is read."""
+        the workspace could otherwise never be picked again (each of the learned grasper's 19
+        failures in 36 rot-clutter-sel episodes left an object off the workspace, on the table
+        or in the bin). The centre is the median of the object's camera points, so no
+        privileged pose is read."""
         view = self.view(obs, obj, workspace)
         xy = self._median_xy(obs, obj)
         if xy is None:
