@@ -141,3 +141,13 @@ def test_learned_grasper_leaves_a_stray_whose_every_action_failed(world):
     memory.forget()  # the scene changed
     again = grasper.plan(obs, body)
     assert again is not None and (again.x, again.y, again.yaw) == (action.x, action.y, action.yaw)
+
+
+def test_learned_grasper_does_not_reach_into_the_bin(world):
+    model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
+    body = world.add_object(model, 0.44, 0.45, 0.0)  # in the bin: what is there stays there
+    world.settle()
+    masks = _SimulatorMask()
+    grasper = LearnedGrasper.from_pretrained(masks)
+    grasper.reset()
+    assert world.in_bin(body) and grasper.plan(_observe(world, masks), body) is None
