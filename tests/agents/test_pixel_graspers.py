@@ -122,32 +122,3 @@ def test_heuristic_grasper_reaches_an_object_off_the_workspace(world):
     pos = world.pose(body)[0]
     assert action.primitive == "grasp" and np.hypot(action.x - pos[0], action.y - pos[1]) < 0.05
     assert execute(Primitives(world), action).success and world.pose(body)[0][2] > 0.15
-
-
-def test_learned_grasper_leaves_a_stray_whose_every_action_failed(world):
-    model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
-    body = world.add_object(model, 0.5, -0.34, 0.0)
-    world.settle()
-    masks = _SimulatorMask()
-    grasper = LearnedGrasper.from_pretrained(masks)
-    grasper.reset()
-    obs = _observe(world, masks)
-    action = grasper.plan(obs, body)
-    grid = next(iter(grasper.memories))
-    memory = grasper.memories[grid]
-    memory.pending = None
-    memory._mask(None)[:] = True  # every push and grasp on this grid ruled out
-    assert grasper.plan(obs, body) is None  # so the agent moves on to other objects
-    memory.forget()  # the scene changed
-    again = grasper.plan(obs, body)
-    assert again is not None and (again.x, again.y, again.yaw) == (action.x, action.y, action.yaw)
-
-
-def test_learned_grasper_does_not_reach_into_the_bin(world):
-    model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
-    body = world.add_object(model, 0.44, 0.45, 0.0)  # in the bin: what is there stays there
-    world.settle()
-    masks = _SimulatorMask()
-    grasper = LearnedGrasper.from_pretrained(masks)
-    grasper.reset()
-    assert world.in_bin(body) and grasper.plan(_observe(world, masks), body) is None

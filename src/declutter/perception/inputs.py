@@ -80,14 +80,6 @@ STRAY_MAX_Z = 0.20
 STRAY_MIN_PIXELS = 150
 
 
-def within_reach_off_bin(x: float, y: float) -> bool:
-    """Whether a point of the table is one an object can be picked up from: within the arm's
-    reach (``STRAY_REACH``) and not in the bin (what is there stays there)."""
-    (rx0, rx1), (ry0, ry1) = STRAY_REACH
-    (bx0, bx1), (by0, by1) = STRAY_BIN
-    return rx0 <= x <= rx1 and ry0 <= y <= ry1 and not (bx0 <= x <= bx1 and by0 <= y <= by1)
-
-
 def split_by_workspace(
     labels: np.ndarray,
     depth: np.ndarray,
@@ -104,6 +96,8 @@ def split_by_workspace(
     remap = np.full(int(labels.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
     stray = remap.copy()
     k = m = 0
+    (rx0, rx1), (ry0, ry1) = STRAY_REACH
+    (bx0, bx1), (by0, by1) = STRAY_BIN
     for i, pixels in pixels_by_instance(np.where(depth > 0, labels, -1)).items():
         pts = depth_to_points(depth, intrinsics, extrinsics, pixels=pixels)  # its readings only
         x, y = np.median(pts[:, 0]), np.median(pts[:, 1])
@@ -111,7 +105,11 @@ def split_by_workspace(
             remap[i + 1] = k
             k += 1
         elif (
-            within_reach_off_bin(x, y) and 0.0 < np.median(pts[:, 2]) < STRAY_MAX_Z and len(pixels) >= STRAY_MIN_PIXELS
+            rx0 <= x <= rx1
+            and ry0 <= y <= ry1
+            and not (bx0 <= x <= bx1 and by0 <= y <= by1)
+            and 0.0 < np.median(pts[:, 2]) < STRAY_MAX_Z
+            and len(pixels) >= STRAY_MIN_PIXELS
         ):
             stray[i + 1] = m
             m += 1

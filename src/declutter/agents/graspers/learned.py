@@ -74,10 +74,6 @@ class LearnedGrasper(Grasper):
         )
         if d.primitive == "push" and not allow_push:
             return None
-        if d.exhausted and grid != home:
-            # Every grasp and push on this stray failed or could not be reached: leave it, so the
-            # agent moves on (a brick carried behind the robot's base was tried 79 times).
-            return None
         memory.grasped(obj, d, view.height)
         self._last_grid = grid
         self.last = d.to_dict()

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from declutter.agents.base import Observation
-from declutter.perception.inputs import depth_to_points, within_reach_off_bin
+from declutter.perception.inputs import depth_to_points
 from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, project_label_map
 
 # m: a grid moved to reach an object off the workspace keeps the object this far inside its
@@ -53,11 +53,10 @@ class MaskSource(ABC):
         the workspace could otherwise never be picked again (each of the learned grasper's 19
         failures in 36 rot-clutter-sel episodes left an object off the workspace, on the table
         or in the bin). The centre is the median of the object's camera points, so no
-        privileged pose is read. Only where a stray may lie (``within_reach_off_bin``): the
-        grasper tried to pick a target the oracle sequencer named out of the bin 80 times."""
+        privileged pose is read."""
         view = self.view(obs, obj, workspace)
         xy = self._median_xy(obs, obj)
-        if xy is None or not within_reach_off_bin(*xy):
+        if xy is None:
             return view, workspace
         moved = grid_over(workspace, *xy)
         if moved == workspace:

@@ -8,7 +8,7 @@ cannot free it); the action is the best cell over both.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -83,7 +83,6 @@ class Decision:
     yaw: float
     z: float | None  # grasp-target height for a grasp
     explored: bool = False
-    exhausted: bool = False  # every valid action was ruled out (``exclude``): this one repeats one
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -206,8 +205,7 @@ class PushGraspPolicy:
             height, mask, self.cfg, self._ws, None if workspace is None else self.workspace
         )
         valid = np.stack([np.broadcast_to(m, q.shape[1:]) for m in (push_ok, grasp_ok)]).copy()
-        exhausted = exclude is not None and not (valid & ~exclude).any()
-        if exclude is not None and not exhausted:
+        if exclude is not None and (valid & ~exclude).any():
             valid &= ~exclude
         explored = False
         if epsilon > 0 and rng is not None and rng.random() < epsilon:
@@ -221,10 +219,9 @@ class PushGraspPolicy:
             scores = np.where(valid, q.numpy(), -np.inf)
             flat = np.unravel_index(int(np.argmax(scores)), scores.shape)
             if keep_clear:
-                return replace(self._clear_decision(scores, q, height, mask, flat), exhausted=exhausted)
+                return self._clear_decision(scores, q, height, mask, flat)
         head, rot, row, col = (int(v) for v in flat)
-        d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, explored)
-        return replace(d, exhausted=exhausted)
+        return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, explored)
 
     def _clear_decision(self, scores, q, height, mask, best) -> Decision:
         flat = scores.reshape(-1)
