@@ -59,7 +59,6 @@ def test_learned_agent_runs_with_the_simulator_state_locked(world, tiny_weights,
 
 def _act_for_a_while(world, agent, goal, actions: int) -> list:
     """Let the agent act on ``goal`` (a CameraImage) through the primitives; the primitives run."""
-    from declutter.agents.base import Observation
     from declutter.evaluation.episode import execute
     from declutter.simulation.primitives import Primitives
 
@@ -67,11 +66,7 @@ def _act_for_a_while(world, agent, goal, actions: int) -> list:
     agent.reset(None)
     done = []
     for step in range(actions):
-        image = world.render()
-        obs = Observation(
-            image.rgb, image.depth, goal.rgb, goal.depth, image.intrinsics, image.extrinsics, prim.holding(), step
-        )
-        action = agent.act(obs)
+        action = agent.act(_observe(world, goal, prim, step))
         done.append(action.primitive)
         if action.primitive == "done":
             assert action.info.get("why")  # an ending always says why
@@ -83,6 +78,26 @@ def _act_for_a_while(world, agent, goal, actions: int) -> list:
 def _models(*names):
     pool = {m.name: m for m in resolve_objects("test")}
     return [pool[n] for n in names]
+
+
+def _goal_with(model, x: float, y: float):
+    """The goal image of a table with ``model`` alone at (x, y), rendered in a world of its own."""
+    other = World()
+    try:
+        other.add_object(model, x, y, 0.0)
+        other.settle()
+        return other.render()
+    finally:
+        other.close()
+
+
+def _observe(world, goal, prim, step: int):
+    from declutter.agents.base import Observation
+
+    image = world.render()
+    return Observation(
+        image.rgb, image.depth, goal.rgb, goal.depth, image.intrinsics, image.extrinsics, prim.holding(), step
+    )
 
 
 @pytest.mark.parametrize("goal_kind", ["objects not on the table", "overlapping objects"])
@@ -113,28 +128,18 @@ def test_an_object_dropped_in_transport_is_grasped_again(world):
     # The shipped networks grasp the can; it slips out on the way (moved back to the table,
     # the fingers close on nothing): the next observation says nothing is held, so the agent
     # re-plans from the picture instead of placing thin air.
-    from declutter.agents.base import Observation
     from declutter.evaluation.episode import execute
     from declutter.simulation.primitives import Primitives
 
     (can,) = _models("005_tomato_soup_can")
-    other = World()
-    try:
-        other.add_object(can, 0.6, 0.12, 0.0)
-        other.settle()
-        goal = other.render()
-    finally:
-        other.close()
+    goal = _goal_with(can, 0.6, 0.12)
     body = world.add_object(can, 0.45, -0.1, 0.0)
     world.settle()
     agent, prim = make_agent("learned"), Primitives(world)
     agent.reset(None)
     actions, dropped = [], False
     for step in range(6):
-        image = world.render()
-        obs = Observation(
-            image.rgb, image.depth, goal.rgb, goal.depth, image.intrinsics, image.extrinsics, prim.holding(), step
-        )
+        obs = _observe(world, goal, prim, step)
         action = agent.act(obs)
         actions.append((action.primitive, obs.holding))
         if action.primitive == "done":
@@ -161,19 +166,12 @@ def test_an_object_knocked_off_the_workspace_is_brought_back_then_placed(world):
     # The can's goal is on the workspace; it lies off it, on the table, within reach. Perception
     # keeps it as a stray, the shipped grasper picks it up through a grid moved over it, and the
     # placer sets it down on the workspace, where it is matched like any other object.
-    from declutter.agents.base import Observation
     from declutter.agents.graspers.masks import STRAY_BASE
     from declutter.evaluation.episode import execute
     from declutter.simulation.primitives import Primitives
 
     (can,) = _models("005_tomato_soup_can")
-    other = World()
-    try:
-        other.add_object(can, 0.55, 0.1, 0.0)
-        other.settle()
-        goal = other.render()
-    finally:
-        other.close()
+    goal = _goal_with(can, 0.55, 0.1)
     body = world.add_object(can, 0.5, -0.33, 0.0)
     world.settle()
     assert not world.in_workspace(body)
@@ -181,11 +179,7 @@ def test_an_object_knocked_off_the_workspace_is_brought_back_then_placed(world):
     agent.reset(None)
     steps = []
     for step in range(8):
-        image = world.render()
-        obs = Observation(
-            image.rgb, image.depth, goal.rgb, goal.depth, image.intrinsics, image.extrinsics, prim.holding(), step
-        )
-        action = agent.act(obs)
+        action = agent.act(_observe(world, goal, prim, step))
         steps.append((action.primitive, action.info.get("object"), action.info.get("to")))
         if action.primitive == "done":
             break
