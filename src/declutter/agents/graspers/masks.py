@@ -48,12 +48,12 @@ class MaskSource(ABC):
         return target_view(obs, self.image_mask(obs, obj), workspace)
 
     def view_reaching(self, obs: Observation, obj, workspace: WorkspaceConfig) -> tuple[TargetView, WorkspaceConfig]:
-        """The view of ``obj`` on ``workspace``, or, if the object's pixels lie off it (knocked
-        off the workspace onto the table), on the same grid moved over it: an object pushed off
-        the workspace could otherwise never be picked again (each of the learned grasper's 19
-        failures in 36 rot-clutter-sel episodes left an object off the workspace, on the table
-        or in the bin). The centre is the median of the object's camera points, so no
-        privileged pose is read."""
+        """The view of ``obj`` on ``workspace``, or, if the median of its camera points lies off
+        it (knocked off the workspace onto the table), on the same grid moved over it: an object
+        pushed off the workspace could otherwise never be picked again (each of the learned
+        grasper's 19 failures in 36 rot-clutter-sel episodes left an object off the workspace,
+        on the table or in the bin). No pose is read. Nothing stops it at the bin or beyond the arm's reach:
+        rules that did were measured and dropped (README, "In the full task, session 12")."""
         view = self.view(obs, obj, workspace)
         xy = self._median_xy(obs, obj)
         if xy is None:
