@@ -52,8 +52,9 @@ class MaskSource(ABC):
         it (knocked off the workspace onto the table), on the same grid moved over it: an object
         pushed off the workspace could otherwise never be picked again (each of the learned
         grasper's 19 failures in 36 rot-clutter-sel episodes left an object off the workspace,
-        on the table or in the bin). No pose is read. Nothing stops it at the bin or beyond the arm's reach:
-        rules that did were measured and dropped (README, "In the full task, session 12")."""
+        on the table or in the bin). No pose is read. Nothing stops it at the bin or beyond the
+        arm's reach: rules that did were measured and dropped (README, "In the full task,
+        session 12")."""
         view = self.view(obs, obj, workspace)
         xy = self._median_xy(obs, obj)
         if xy is None:
@@ -135,12 +136,7 @@ class SequencerInstanceMasks(MaskSource):
         return self.sequencer.uses_ground_truth
 
     def image_mask(self, obs: Observation, obj) -> np.ndarray:
-        if self.off_workspace(obs, obj):
-            return self.sequencer.last_strays == obj - STRAY_BASE
-        labels = self.sequencer.last_image_labels
-        if labels is None:
-            raise RuntimeError("the sequencer has not segmented this frame yet")
-        return labels == obj
+        return self.sequencer.image_mask(obj)
 
     def view(self, obs: Observation, obj, workspace: WorkspaceConfig) -> TargetView:
         """From the sequencer's own projection of this frame (no second projection)."""

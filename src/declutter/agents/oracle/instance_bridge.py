@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 
 from declutter.agents.base import Observation, Sequencer
-from declutter.agents.graspers.masks import STRAY_BASE
 
 
 class OracleBodyOfInstance(Sequencer):
@@ -34,14 +33,11 @@ class OracleBodyOfInstance(Sequencer):
 
     def order(self, obs: Observation) -> list[int]:
         ranked = self.inner.order(obs)
-        labels = self.inner.last_image_labels
         truth = self.gt.segmentation(obs)
         objects = set(self.gt.world.objects)
         out: list[int] = []
-        strays = getattr(self.inner, "last_strays", None)
         for i in ranked:
-            pixels = strays == i - STRAY_BASE if i >= STRAY_BASE and strays is not None else labels == i
-            bodies, counts = np.unique(truth[pixels], return_counts=True)
+            bodies, counts = np.unique(truth[self.inner.image_mask(i)], return_counts=True)
             keep = [(c, int(b)) for b, c in zip(bodies, counts) if int(b) in objects]
             if keep:
                 body = max(keep)[1]

@@ -83,44 +83,32 @@ class LearnedPlacer(Placer):
         round (the fingers cannot tell), so that the turn the matcher expects at the goal is
         one the wrist can make (``grasp_yaw_for_turn``)."""
         ws = self.policy.workspace
-        if self.masks.off_workspace(obs, obj):  # unmatched: it goes back onto the workspace first
-            return self._observe_stray(obs, obj, action)
         self._stray = None
-        self._region = self.masks.goal_region(obs, obj, ws) if self.use_matching else None
-        self._matched = self._region is not None or not self.use_matching
-        self._turn_prior = self.masks.goal_turn(obs, obj) if self.use_matching and self._matched else None
-        # Unpaired, but some goal is unfilled: perhaps its object, moved now because it is in the way.
-        self._maybe = not self._matched and self.masks.may_be_target(obs, obj)
-        if self._turn_prior is not None:
-            action = replace(action, yaw=grasp_yaw_for_turn(normalize_grasp_yaw(action.yaw), self._turn_prior))
-        self._grasp = (self.masks.view(obs, obj, ws), action)
-        self._obj, self._lift_checked, self.last_lifted = obj, False, []
+        if self.masks.off_workspace(obs, obj):
+            # Unmatched until it is back on the workspace: its view on the grid moved over it,
+            # and the workspace as it is, to find it a free spot.
+            view, grid = self.masks.view_reaching(obs, obj, ws)
+            self._stray = (grid, self.masks.view(obs, obj, ws).height)
+            self._region, self._matched, self._turn_prior, self._maybe = None, False, None, False
+        else:
+            self._region = self.masks.goal_region(obs, obj, ws) if self.use_matching else None
+            self._matched = self._region is not None or not self.use_matching
+            self._turn_prior = self.masks.goal_turn(obs, obj) if self.use_matching and self._matched else None
+            # Unpaired, but some goal is unfilled: perhaps its object, moved now because it is in the way.
+            self._maybe = not self._matched and self.masks.may_be_target(obs, obj)
+            if self._turn_prior is not None:
+                action = replace(action, yaw=grasp_yaw_for_turn(normalize_grasp_yaw(action.yaw), self._turn_prior))
+            view = self.masks.view(obs, obj, ws)
+        self._grasp = (view, action)
+        self._obj, self._lift_checked, self.last_lifted = obj, self._stray is not None, []
         self._tries = 0
         self._failed_turns: list[float] = []
         self._failed_buffers: list[tuple[float, float]] = []
         return action
 
-    def _observe_stray(self, obs: Observation, obj, action: Action) -> Action:
-        """An object picked up off the workspace: its view on the grid moved over it, and the
-        workspace as it is (no goal is known for it until it is back)."""
-        view, grid = self.masks.view_reaching(obs, obj, self.policy.workspace)
-        home = self.masks.view(obs, obj, self.policy.workspace).height
-        self._stray = (grid, home)
-        self._region, self._matched, self._turn_prior, self._maybe = None, False, None, False
-        self._grasp = (view, action)
-        self._obj, self._lift_checked, self.last_lifted = obj, True, []
-        self._tries = 0
-        self._failed_turns, self._failed_buffers = [], []
-        return action
-
-    def _bring_back(self, obs: Observation) -> Action:
+    def _bring_back(self, obs: Observation, view: TargetView, grasp: Action) -> Action:
         """The free spot on the workspace, off every goal, nearest to where the stray lay."""
-        (view, grasp), (grid, home) = self._grasp, self._stray
-        if self._tries and obs.last_outcome == "ik_failed":
-            self._failed_buffers.append((self.last["x"], self.last["y"]))
-        self._tries += 1
-        if self._tries > 3:
-            return Action("place_in_bin", info={"why": "place failed three times"})
+        grid, home = self._stray
         _, goal_height = self._goal_view(obs)
         anchor = grasp_point(view.mask, grid) if view.mask.any() else None
         d = self.policy.decide_buffer(
@@ -178,20 +166,20 @@ class LearnedPlacer(Placer):
     def plan(self, obs: Observation) -> Action:
         if self._grasp is None or obs.rgb is None:
             return Action("place_in_bin", info={"why": "no grasp view"})
-        if self._stray is not None:
-            return self._bring_back(obs)
         if not self._lift_checked and self.use_matching and not self._matched:
             self._adopt_lifted(obs)
         view, grasp = self._grasp
-        if not self._matched and not self._maybe:
+        if self._stray is None and not self._matched and not self._maybe:
             return Action("place_in_bin", info={"why": "matched to no goal object"})
-        # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
-        grasp_yaw = normalize_grasp_yaw(grasp.yaw)
         if self._tries and obs.last_outcome == "ik_failed" and self.last.get("to") == "buffer":
             self._failed_buffers.append((self.last["x"], self.last["y"]))  # the arm could not reach it
         self._tries += 1
         if self._tries > 3:  # three places could not be executed: give up on this object
             return Action("place_in_bin", info={"why": "place failed three times"})
+        if self._stray is not None:
+            return self._bring_back(obs, view, grasp)
+        # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
+        grasp_yaw = normalize_grasp_yaw(grasp.yaw)
         goal_color, goal_height = self._goal_view(obs)
         # What stands on the table now: the grasp-time view without the grasped object. The live
         # view shows the hand and the held object over the grasp point, on what may be its goal.

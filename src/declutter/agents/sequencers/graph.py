@@ -105,6 +105,15 @@ class GraphSequencer(Sequencer):
             ranked = ranked + [STRAY_BASE + k for k in instance_ids(self.last_strays)]
         return ranked
 
+    def image_mask(self, i: int) -> np.ndarray:
+        """(H, W) bool: the camera pixels of object ``i`` of the last decision's order, an
+        instance of its segmentation or stray ``i - STRAY_BASE``."""
+        if i >= STRAY_BASE and self.last_strays is not None:
+            return self.last_strays == i - STRAY_BASE
+        if self.last_image_labels is None:
+            raise RuntimeError("the sequencer has not segmented this frame yet")
+        return self.last_image_labels == i
+
     def _count_visit(self, scene: PerceivedScene, ranked: list[int]) -> None:
         """The first-ranked object, if it lies near its goal, is about to be picked up from it
         again (see ``SETTLE_VISITS``)."""
