@@ -94,3 +94,20 @@ def test_a_paired_object_is_not_looked_at_again():
     obs = Observation(img, depth, img, depth, np.array([[615.0, 0, 320], [0, 615, 240], [0, 0, 1]]), np.eye(4), True)
     placer.plan(obs)  # goes to its goal region (or a buffer): no look at what lifted
     assert placer.last_lifted == [] and np.array_equal(placer._region, scene.goal == 7)
+
+
+def test_a_target_with_no_free_buffer_is_set_back_where_it_was_picked_once(monkeypatch):
+    from declutter.policies.place.policy import PlaceDecision
+
+    scene = _scene()
+    placer = _placer(scene)
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.02, 0.3))
+    monkeypatch.setattr(placer.policy, "decide", lambda *a, **k: PlaceDecision("bin"))  # its goal taken, no buffer
+    monkeypatch.setattr(placer.policy, "decide_buffer", lambda *a, **k: PlaceDecision("bin"))
+    img = np.zeros((480, 640, 3), np.uint8)
+    depth = np.full((480, 640), 1.0, np.float32)
+    obs = Observation(img, depth, img, depth, np.array([[615.0, 0, 320], [0, 615, 240], [0, 0, 1]]), np.eye(4), True)
+    back = placer.plan(obs)
+    assert back.primitive == "place" and back.info["to"] == "back"
+    assert (back.x, back.y, back.yaw) == (0.45, 0.02, 0.3)
+    assert placer.plan(obs).primitive == "place_in_bin"  # that failed too: the bin, not a loop

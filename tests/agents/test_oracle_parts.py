@@ -47,6 +47,8 @@ def test_grasp_yaw_kept_inside_the_wrist_window_and_folded_outside():
     assert normalize_grasp_yaw(hi - 0.1) == pytest.approx(hi - 0.1)
     folded = normalize_grasp_yaw(hi + 0.5)
     assert 0 <= folded < math.pi and math.isclose((hi + 0.5 - folded) % math.pi, 0, abs_tol=1e-9)
+    # The same hand pose a full turn round is inside the window: that, not the hand turned over.
+    assert normalize_grasp_yaw(math.radians(337.5)) == pytest.approx(math.radians(-22.5))
 
 
 class _FakeGroundTruth:
@@ -118,3 +120,17 @@ def test_the_oracle_grasper_plans_nothing_for_an_instance_that_is_no_body():
     grasper = OracleGrasper()
     grasper.reset(SimpleNamespace(world=SimpleNamespace(objects={5: None, 6: None})))
     assert grasper.plan(None, 99) is None
+
+
+def test_the_oracle_placer_sets_a_target_back_where_it_was_picked_when_no_spot_is_free(monkeypatch):
+    from declutter.agents.oracle.placer import MAX_REPEATS, OraclePlacer
+
+    monkeypatch.setattr(OraclePlacer, "_buffer_pose", lambda self, *a, **k: None)  # not even on a goal
+    placer = OraclePlacer()
+    placer.reset(_FakeGroundTruth())
+    back = placer.plan(None)
+    assert back.primitive == "place" and back.info["to"] == "back"
+    assert (back.x, back.y, back.yaw) == (0.5, 0.0, 0.0)  # under the hand, which has not moved since the grasp
+    for _ in range(MAX_REPEATS - 1):
+        placer.plan(None)
+    assert placer.plan(None).primitive == "place_in_bin"

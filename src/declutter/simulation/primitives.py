@@ -43,9 +43,13 @@ def normalize_grasp_yaw(yaw: float) -> float:
     """A parallel-jaw grasp at yaw and yaw + pi is the same for the fingers, not for the wrist.
 
     A yaw the wrist can turn to is kept (it decides how the object sits in the hand, and so
-    which place yaws are reachable later); any other is folded into [0, pi).
+    which place yaws are reachable later), and so is the same hand pose a full turn round
+    (337.5 degrees is -22.5); any other is folded into [0, pi).
     """
-    return yaw if Panda.wrist_can_turn_to(yaw) else yaw % math.pi
+    for y in (yaw, yaw - 2 * math.pi, yaw + 2 * math.pi):
+        if Panda.wrist_can_turn_to(y):
+            return y
+    return yaw % math.pi
 
 
 def grasp_target_z(z: float | None) -> float:

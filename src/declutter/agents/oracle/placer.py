@@ -19,8 +19,8 @@ MAX_REPEATS = 5  # places asked from one spot before the object goes to the bin 
 
 class OraclePlacer(_OraclePart, Placer):
     """Goal pose when the goal is free, else the nearest free buffer; non-targets to the bin.
-    A target goes to the bin only when no spot is left on the table: a buffer on another
-    target's goal is better than losing it for good.
+    A target goes to the bin only after repeated failed places: a buffer on another target's
+    goal, or failing that the spot it was picked up from, is better than losing it for good.
 
     When the wrist cannot turn the object to its goal yaw from the present grasp, it sets the
     object down a quarter turn round, near its goal, so the next grasp can.
@@ -35,7 +35,7 @@ class OraclePlacer(_OraclePart, Placer):
         gt = self.gt
         held = gt.held_body()
         # A place that could not be executed leaves the hand where it was: then try elsewhere.
-        gpos, _ = gt.world.robot.grasp_target_pose()
+        gpos, gyaw = gt.world.robot.grasp_target_pose()
         key = (held, *np.round(gpos, 2))
         repeats = self.repeats[key] = self.repeats.get(key, 0) + 1
         if held is None or not gt.is_target(held) or repeats > MAX_REPEATS:
@@ -62,7 +62,10 @@ class OraclePlacer(_OraclePart, Placer):
             buffer = self._buffer_pose(held, obstacles, skip=skip, on_goals=True)
         if buffer is not None:
             return buffer
-        return Action("place_in_bin", info={"object": held, "why": "no buffer"})
+        # Not even a goal is free (dense clutter, a long object): set it down where it was picked
+        # up. The hand is still over that spot, which the lift has just freed; a target in the
+        # bin is lost for good.
+        return Action("place", float(gpos[0]), float(gpos[1]), float(gyaw), info={"object": held, "to": "back"})
 
     def _gripper_pose_for(
         self, body: int, x: float, y: float, yaw: float, obstacles: np.ndarray, symmetric: bool

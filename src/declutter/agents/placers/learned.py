@@ -70,7 +70,7 @@ class LearnedPlacer(Placer):
         self._region, self._matched, self._turn_prior, self._maybe = None, True, None, False
         self._obj, self._lift_checked = None, True
         self._stray: tuple | None = None  # (grid, workspace heightmap) of an object picked up off it
-        self._tries = 0
+        self._tries, self._put_back_tried = 0, False
         self._failed_turns: list[float] = []
         self._failed_buffers: list[tuple[float, float]] = []
         self._last_buffer: tuple[float, float] | None = None
@@ -101,7 +101,7 @@ class LearnedPlacer(Placer):
             view = self.masks.view(obs, obj, ws)
         self._grasp = (view, action)
         self._obj, self._lift_checked, self.last_lifted = obj, self._stray is not None, []
-        self._tries = 0
+        self._tries, self._put_back_tried = 0, False
         self._failed_turns: list[float] = []
         self._failed_buffers: list[tuple[float, float]] = []
         return action
@@ -125,6 +125,15 @@ class LearnedPlacer(Placer):
         if d.to == "bin":
             return Action("place_in_bin", info={"why": "no free spot to bring a stray back to"})
         return Action("place", d.x, d.y, d.yaw, z=d.lift, info={"to": "back", "turn": 0.0})
+
+    def _put_back(self, grasp: Action, why: str) -> Action:
+        """A target with nowhere to go is set down where it was picked up, once: the lift has
+        just freed that spot and the arm reached it. Binned, it would be lost for good."""
+        if not self._matched or self._put_back_tried:
+            return Action("place_in_bin", info={"why": why})
+        self._put_back_tried = True
+        self.last = {"to": "back", "x": grasp.x, "y": grasp.y}
+        return Action("place", grasp.x, grasp.y, normalize_grasp_yaw(grasp.yaw), info={"to": "back", "why": why})
 
     def _goal_view(self, obs: Observation):
         if self._goal is None or self._goal[0] is not obs.goal_depth:
@@ -175,7 +184,7 @@ class LearnedPlacer(Placer):
             self._failed_buffers.append((self.last["x"], self.last["y"]))  # the arm could not reach it
         self._tries += 1
         if self._tries > 3:  # three places could not be executed: give up on this object
-            return Action("place_in_bin", info={"why": "place failed three times"})
+            return self._put_back(grasp, "place failed three times")
         if self._stray is not None:
             return self._bring_back(obs, view, grasp)
         # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
@@ -217,6 +226,8 @@ class LearnedPlacer(Placer):
         if d.to == "buffer":
             self._last_buffer = (d.x, d.y)
         why = {} if self._matched else {"why": "unpaired while a goal is unfilled"}
+        if d.to == "bin" and self._matched:  # a target with no free buffer
+            return self._put_back(grasp, "no free buffer")
         if d.to == "bin":
             return Action("place_in_bin", info={"score": d.score, "none_logit": d.none_logit, **why})
         return Action("place", d.x, d.y, d.yaw, z=d.lift, info={"to": d.to, "turn": d.turn, "score": d.score, **why})
