@@ -44,64 +44,6 @@ def test_a_goal_is_unfilled_when_nothing_is_paired_with_it_or_covers_it():
     current[200:220, 200:220] = 7  # a left-over object elsewhere
     assert unfilled_goals(current, goal, {5: 0, 6: None, 7: None}) == [1]
     assert unfilled_goals(current, goal, {5: 0, 6: 2, 7: 1}) == []
-    # Covered only by an object bound for another goal: it will move away, so 1 is unfilled.
-    current[50:70, 50:70] = 9
-    assert unfilled_goals(current, goal, {5: 0, 6: None, 7: None, 9: 3}) == [1]
-    assert unfilled_goals(current, goal, {5: 0, 6: None, 7: None, 9: 3}, done={9}) == []  # placed: stays
-
-
-def test_a_goal_nothing_pairs_with_is_an_orphan_of_the_unpaired_objects_covering_it():
-    from declutter.graphs.perceived import orphan_goals
-
-    goal = np.full((256, 256), -1, np.int32)
-    goal[10:30, 10:30] = 0  # paired with current 5, which covers it
-    goal[50:70, 50:70] = 1  # nobody's, covered by unpaired 6 (the ball on its own goal)
-    goal[100:120, 100:120] = 2  # nobody's, bare: unfilled, no orphan
-    goal[150:170, 150:170] = 3  # nobody's, a quarter covered by unpaired 7
-    goal[200:220, 200:220] = 4  # nobody's, covered by a fragment only
-    current = np.full((256, 256), -1, np.int32)
-    current[10:30, 10:30] = 5
-    current[48:72, 48:72] = 6
-    current[150:160, 150:160] = 7
-    current[200:220, 200:220] = 8
-    match = {5: 0, 6: None, 7: None, 8: None}
-    assert orphan_goals(current, goal, match, pieces={8}) == {1: [6]}
-    assert orphan_goals(current, goal, {**match, 6: 1}, pieces={8}) == {}  # paired now
-
-
-def test_a_goal_with_an_object_sized_bare_patch_is_missing_an_object_but_a_crescent_is_not():
-    from declutter.graphs.perceived import bare_goals
-
-    goal = np.full((256, 256), -1, np.int32)
-    goal[10:30, 10:70] = 0  # the brick's and the padlock's goals, merged by the segmenter
-    goal[100:130, 100:130] = 1  # a goal its object sits on 1 cm off: a 5-cell crescent bare
-    current = np.full((256, 256), -1, np.int32)
-    current[10:30, 10:40] = 5  # the brick placed; the padlock's half is bare
-    current[100:130, 105:135] = 6
-    assert bare_goals(current, goal) == [0]
-    current[10:30, 40:70] = 7  # the padlock on it too
-    assert bare_goals(current, goal) == []
-
-
-def test_an_unpaired_object_on_an_orphan_goal_may_be_a_target_even_with_no_goal_bare():
-    from declutter.graphs.perceived import PerceivedScene
-
-    lm = np.full((256, 256), -1, np.int32)
-    scene = PerceivedScene(lm, lm, {1: None, 3: None}, set(), unfilled=[], on_orphans={1})
-    assert scene.may_be_target(1) and not scene.may_be_target(3)
-
-
-def test_an_unpaired_object_may_be_a_target_while_a_merged_goal_has_room_for_it():
-    from declutter.graphs.perceived import PerceivedScene
-
-    goal = np.full((256, 256), -1, np.int32)
-    goal[10:30, 10:70] = 0  # the brick's and the padlock's goals, merged by the segmenter
-    current = np.full((256, 256), -1, np.int32)
-    current[100:120, 100:130] = 5  # the brick, paired with 0
-    current[200:220, 200:225] = 6  # the padlock, unpaired: 0 has room for 600 - 600 x 0.6
-    current[150:180, 150:190] = 7  # too big to fit
-    scene = PerceivedScene(current, goal, {5: 0, 6: None, 7: None}, set(), unfilled=[])
-    assert scene.goal_room() == 600 and scene.may_be_target(6) and not scene.may_be_target(7)
 
 
 def test_an_unpaired_object_may_be_a_target_while_a_goal_is_unfilled_and_it_is_not_the_end():

@@ -176,9 +176,6 @@ def test_left_overs_pair_only_with_unfilled_goals_and_above_the_loose_threshold(
     assert matcher.pair_leftovers([2], [8]) == {}  # -0.9: too unlike
     assert matcher.pair_leftovers([1, 2], []) == {}
     assert matcher.pair_leftovers([1, 2], [7, 8]) == {2: 7, 1: 8}  # the best total, not greedy
-    # An object lying on the goal pairs with it before the end only at ``covering_similarity``.
-    assert matcher.pair_leftovers([3], [8], covering=True) == {3: 8}  # 0.4
-    assert matcher.pair_leftovers([1], [8], covering=True) == {}  # -0.3: enough at the end, not now
 
 
 def test_an_object_split_off_a_merged_instance_is_scored_and_can_pair_with_its_goal(scene_data):

@@ -25,12 +25,6 @@ FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
-# A goal instance with a bare patch this big, once eroded by BARE_ERODE cells (a placed object
-# a centimetre off its goal leaves only a thin crescent), is missing an object: two goal
-# objects the segmenter merged into one, with one of them placed.
-ROOM_SHARE = 0.6  # of an unpaired object's footprint a goal's room must hold for it to be its object
-BARE_ERODE = 3
-BARE_MIN_CELLS = 50
 SPILL_CELLS = FRAGMENT_CELLS  # a placed instance spilling this far beyond its goal holds a neighbour
 SPILL_MARGIN = 3  # cells around a goal footprint that still count as on it
 # A goal whose object was picked up SETTLE_VISITS times from within SETTLE_RADIUS of it (and
@@ -58,26 +52,11 @@ class PerceivedScene:
     fragments: set[int] = field(default_factory=set)  # unpaired pieces of a paired object: not moved
     unfilled: list[int] = field(default_factory=list)  # goal instances nothing pairs with or covers
     endgame: bool = False  # every paired object is placed (left-overs were offered the unfilled goals)
-    on_orphans: set[int] = field(default_factory=set)  # unpaired instances covering a goal nothing pairs with
 
     def may_be_target(self, i: int) -> bool:
-        """Whether unpaired instance ``i`` may still be the object of a goal nothing fills (one
-        left bare, or one it covers itself) or of one with room for it (two goal objects the
-        segmenter merged): moved before the end, it goes to a buffer, not the bin."""
-        if self.match.get(i) is not None or self.endgame:
-            return False
-        if self.unfilled or i in self.on_orphans:
-            return True
-        area = int((self.current == i).sum())
-        return area > 0 and self.goal_room() >= ROOM_SHARE * area
-
-    def goal_room(self) -> int:
-        """Cells of the roomiest goal instance that its paired objects' footprints leave over."""
-        room = {int(g): int((self.goal == g).sum()) for g in np.unique(self.goal) if g >= 0}
-        for i, g in self.match.items():
-            if g is not None and g in room:
-                room[g] -= int((self.current == i).sum())
-        return max(room.values(), default=0)
+        """Whether unpaired instance ``i`` may still be the object of a goal nothing fills: moved
+        before the end (it is in the way), it goes to a buffer, not the bin."""
+        return self.match.get(i) is None and bool(self.unfilled) and not self.endgame
 
     def partners(self, i: int) -> list[int]:
         """The other current objects paired with the goal instance ``i`` is paired with (two
@@ -156,32 +135,16 @@ def perceive(
         matcher.score_new_instances(current, new)
     match = spilled
     pieces = fragments(current, match)
-    orphans = orphan_goals(current, goal, match, pieces)
-    if orphans:  # what lies on a goal nothing pairs with is likely its object: a looser pairing
-        extra: dict[int, int] = {}
-        for g, ids in sorted(orphans.items()):
-            extra.update(matcher.pair_leftovers([i for i in ids if i not in extra], [g], covering=True))
-        if extra:
-            match = {**match, **extra}
-            done = placed(current, goal, match, ws, settled)
-            pieces = fragments(current, match)
-            orphans = orphan_goals(current, goal, match, pieces)
-    unfilled = unfilled_goals(current, goal, match, done)
+    unfilled = unfilled_goals(current, goal, match)
     endgame = all(i in done for i, g in match.items() if g is not None)
     if endgame:
-        leftovers = [i for i, g in match.items() if g is None and i not in pieces]
-        missing = set(unfilled) | set(orphans) | set(bare_goals(current, goal))
-        extra = matcher.pair_leftovers(leftovers, sorted(missing))
+        extra = matcher.pair_leftovers([i for i, g in match.items() if g is None and i not in pieces], unfilled)
         if extra:
             match = {**match, **extra}
             done = placed(current, goal, match, ws, settled)
             pieces = fragments(current, match)
-            unfilled = unfilled_goals(current, goal, match, done)
-            orphans = orphan_goals(current, goal, match, pieces)
-    on_orphans = {i for ids in orphans.values() for i in ids}
-    return PerceivedScene(
-        current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame, on_orphans
-    )
+            unfilled = unfilled_goals(current, goal, match)
+    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame)
 
 
 def placed(
@@ -217,57 +180,15 @@ def near_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, radi
     return centre_distance_m(np.argwhere(footprint), np.argwhere(goal), ws) <= radius
 
 
-def unfilled_goals(
-    current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], done: set[int] = frozenset()
-) -> list[int]:
+def unfilled_goals(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None]) -> list[int]:
     """Goal instances paired with no current object and mostly bare now (a piece the segmenter
-    split off a goal object is covered by that object once it is placed). An object paired
-    with another goal and not placed yet fills nothing: it will move away. A padlock's goal
-    under the Rubik's cube, which was bound elsewhere, looked filled, and the padlock, which
-    the matcher had left unpaired, went to the bin (rot episode 24)."""
+    split off a goal object is covered by that object once it is placed)."""
     paired = set(match.values())
-    moving = [i for i, g in match.items() if g is not None and i not in done]
-    standing = (current >= 0) & ~np.isin(current, moving)
     out = []
     for g in np.unique(goal):
         cells = goal == g
-        if g >= 0 and int(g) not in paired and (cells & standing).sum() < UNFILLED_COVER * cells.sum():
+        if g >= 0 and int(g) not in paired and (cells & (current >= 0)).sum() < UNFILLED_COVER * cells.sum():
             out.append(int(g))
-    return out
-
-
-def bare_goals(current: np.ndarray, goal: np.ndarray) -> list[int]:
-    """Goal instances with a bare patch the size of an object (``BARE_MIN_CELLS`` once eroded
-    by ``BARE_ERODE``): at the end, with every paired object placed, a goal object is missing
-    there. The segmenter had merged a padlock's goal with the brick's, or a soup can's with
-    its neighbour's; the brick placed, the goal looked filled, and the padlock went to the bin
-    (rot episodes 24 and 35)."""
-    out = []
-    for g in np.unique(goal):
-        if g < 0:
-            continue
-        bare = (goal == g) & (current < 0)
-        if ndimage.binary_erosion(bare, iterations=BARE_ERODE).sum() >= BARE_MIN_CELLS:
-            out.append(int(g))
-    return out
-
-
-def orphan_goals(
-    current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], pieces: set[int] = frozenset()
-) -> dict[int, list[int]]:
-    """Goal instances paired with no current object but covered (``UNFILLED_COVER``) mostly by
-    unpaired ones, with those instances. The object the matcher missed most likely lies on
-    its own goal: a tennis ball set on its goal, merged there with a neighbour by the
-    segmenter, was taken for a non-target and binned (rot episode 67)."""
-    paired = set(match.values())
-    out = {}
-    for g in np.unique(goal):
-        if g < 0 or int(g) in paired:
-            continue
-        under = current[goal == g]
-        ids = [int(i) for i in np.unique(under) if i >= 0 and match.get(int(i), -1) is None and int(i) not in pieces]
-        if ids and np.isin(under, ids).sum() >= UNFILLED_COVER * under.size:
-            out[int(g)] = ids
     return out
 
 

@@ -48,11 +48,10 @@ class Matcher(ABC):
         ``current_view``: the current image and ``current`` already projected top-down
         (a ``TopDownScene``), if the caller has it."""
 
-    def pair_leftovers(self, leftovers: list[int], goals: list[int], covering: bool = False) -> dict[int, int]:
+    def pair_leftovers(self, leftovers: list[int], goals: list[int]) -> dict[int, int]:
         """A looser second pairing, from the last :meth:`match`, of current instances it left
-        unpaired with goal instances nothing fills (see ``graphs.perceived.perceive``: asked
-        once every paired object is placed) or, ``covering``, that they lie on (asked at any
-        time). None by default: a matcher that is sure pairs all."""
+        unpaired with goal instances nothing fills (see ``graphs.perceived.perceive``: asked only
+        once every paired object is placed). None by default: a matcher that is sure pairs all."""
         return {}
 
     def score_new_instances(self, labels: np.ndarray, ids: list[int]) -> None:

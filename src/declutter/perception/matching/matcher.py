@@ -43,9 +43,6 @@ class MatcherConfig:
     # fills at this much lower similarity: a target the first pairing missed (toppled, or merged
     # with a neighbour then) is the likeliest thing to fill it; the bin would lose it for good.
     leftover_similarity: float = -0.5
-    # Before then, an unpaired object lying on a goal instance nothing pairs with pairs with it
-    # at this similarity (below ``MatchNetConfig.min_similarity``): where it lies says much.
-    covering_similarity: float = 0.0
 
 
 class LearnedMatcher(Matcher):
@@ -148,9 +145,8 @@ class LearnedMatcher(Matcher):
             "ids": list(self.last["ids"]) + list(ids),
         }
 
-    def pair_leftovers(self, leftovers: list[int], goals: list[int], covering: bool = False) -> dict[int, int]:
+    def pair_leftovers(self, leftovers: list[int], goals: list[int]) -> dict[int, int]:
         sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
-        threshold = self.cfg.covering_similarity if covering else self.cfg.leftover_similarity
         if sim is None or not leftovers or not goals:
             return {}
         rows = [r for r, g in enumerate(g_ids) if g in goals]
@@ -160,7 +156,7 @@ class LearnedMatcher(Matcher):
         sub = sim[np.ix_(rows, cols)]
         out = {}
         for a, b in zip(*linear_sum_assignment(-sub)):
-            if sub[a, b] >= threshold:
+            if sub[a, b] >= self.cfg.leftover_similarity:
                 out[c_ids[cols[b]]] = g_ids[rows[a]]
         return out
 
