@@ -55,3 +55,36 @@ def test_a_low_grasp_keeps_the_fingertips_off_the_table(monkeypatch):
     prim, robot = _primitives(monkeypatch, caught_checks=100)
     assert not prim._lift_free(0.5, 0.0, 0.3, z=0.02, rest_z=FINGERTIP_BELOW_TARGET)
     assert min(m[0][2] for m in robot.moves) == pytest.approx(FINGERTIP_BELOW_TARGET + 0.001)
+
+
+class GrippingRobot(RecordingRobot):
+    """Fingers that close on the wedged object (gap 5 cm) and read it held while closed."""
+
+    def __init__(self):
+        super().__init__()
+        self.closed = False
+
+    def open_gripper(self, steps=40):
+        self.closed = False
+
+    def close_gripper(self, steps=60):
+        self.closed = True
+
+    def finger_gap(self):
+        return 0.05 if self.closed else 0.08
+
+
+def test_an_object_stuck_on_release_is_gripped_again_and_kept_until_the_regrips_run_out(monkeypatch):
+    robot = GrippingRobot()
+    prim = P.Primitives(SimpleNamespace(robot=robot))
+    monkeypatch.setattr(prim, "_lift_free", lambda *a: False)  # it stays wedged however the fingers move
+    parked = []
+    monkeypatch.setattr(prim, "park", lambda: parked.append(True))
+    prim.grasp_z = 0.03
+    robot.closed = True
+    for _ in range(P.MAX_REGRIPS):
+        assert prim._set_down(0.5, 0.0, 0.3, z=0.05, rest_z=0.03, open_steps=1) == (False, "stuck")
+        assert prim.holding() and prim.grasp_z == 0.03 and not parked  # in the hand, over the spot
+        assert robot.moves[-1][0] == (0.5, 0.0, P.SAFE_Z)
+    assert prim._set_down(0.5, 0.0, 0.3, z=0.05, rest_z=0.03, open_steps=1) == (False, "stuck")
+    assert not prim.holding() and parked  # given up: parked with it, as before

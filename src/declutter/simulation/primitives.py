@@ -23,6 +23,7 @@ RELEASE_TWIST = 0.35  # rad of wrist turn, either way, that frees an object caug
 REST_PRESS = 0.004  # m below resting height the hand lowers a wedged object, to hold it on the surface
 CARRY_YAW_STEP = 0.03  # rad of wrist turn per waypoint while carrying (~2.4 rad/s)
 DEFAULT_GRASP_Z = 0.02  # grasp-target height when the caller names none
+MAX_REGRIPS = 2  # releases that stuck after which the hand grips the object again, per grasp
 PLACE_ABOVE_GRASP = 0.008  # an object is set down this much higher than it was grasped
 
 
@@ -88,6 +89,7 @@ class Primitives:
         self.robot = world.robot
         self.grasp_z: float | None = None  # grasp-target height above the table when grasped
         self.bin_drops = 0  # objects put in the bin so far: spreads them over the tray
+        self.regrips = 0  # stuck releases gripped again since the last grasp (see _grip_again)
         self.last_reason: str | None = None  # how the last primitive ended
 
     # ----------------------------------------------------------------- helpers
@@ -129,7 +131,7 @@ class Primitives:
             self._lift_free(x, y, yaw, z + 0.01, z)
             self.park()
             return self._result("grasp", False, "nothing_grasped", params, start)
-        self.grasp_z = z
+        self.grasp_z, self.regrips = z, 0
         self.robot.move_to([x, y, SAFE_Z], yaw, slow=True)
         if self.robot.finger_gap() <= HELD_GAP:
             self.grasp_z = None
@@ -181,10 +183,34 @@ class Primitives:
         self.robot.move_to([x, y, z], yaw, slow=True)
         dropped = not self.holding()
         self.robot.open_gripper(steps=open_steps)
-        self.grasp_z = None
+        held_at, self.grasp_z = self.grasp_z, None
         freed = self._lift_free(x, y, yaw, z, rest_z)
+        if not dropped and not freed and self.regrips < MAX_REGRIPS and self._grip_again(x, y, yaw, rest_z, held_at):
+            self.regrips += 1
+            return False, "stuck"  # in the hand again, over the spot: the agent plans another place
         self.park()
         return not dropped and freed, "dropped" if dropped else "ok" if freed else "stuck"
+
+    def _grip_again(self, x: float, y: float, yaw: float, rest_z: float, grasp_z: float) -> bool:
+        """An object still wedged across the open fingers is gripped again where it rests and
+        lifted, so the agent can set it down elsewhere or turned otherwise. Parked with it
+        hanging there, the hand dropped it at the next move, behind the robot's base and out
+        of reach: a foam brick, a soup can lying down and a Rubik's cube over the bin, in
+        rot-clutter-sel episodes 4, 5 and 28 with the learned grasper. The next place may
+        stick again (the object sits in the hand as before): ``MAX_REGRIPS`` per grasp, then
+        the hand parks with it as before. Of 9 foam bricks stuck at their first place, 2 came
+        free at the second and 1 at the third; 6 stayed stuck through four."""
+        low = max(rest_z - REST_PRESS, FINGERTIP_BELOW_TARGET + 0.001)
+        self.robot.move_to([x, y, low], yaw, slow=True)
+        self.robot.close_gripper()
+        if self.robot.finger_gap() > HELD_GAP:
+            self.grasp_z = grasp_z
+            self.robot.move_to([x, y, SAFE_Z], yaw, slow=True)
+            if self.holding():
+                return True
+            self.grasp_z = None
+        self.robot.open_gripper(steps=10)
+        return False
 
     def _lift_free(self, x: float, y: float, yaw: float, z: float, rest_z: float) -> bool:
         """Lift off the released object; if it comes up with a finger, free it as a person would.
