@@ -1,6 +1,7 @@
 """Grasp one test object alone on the table with the learned grasper, place it, and count how
-the places end (ok / stuck / dropped): the measurement behind the release moves in
-``Primitives._lift_free`` (README, "Robot model").
+the places end (ok / stuck / dropped, and after a stuck release gripped again, how the next
+places end): the measurement behind ``Primitives._lift_free`` and ``_grip_again`` (README,
+"Robot model").
 
     python tools/release_trials.py --object 061_foam_brick --trials 30
 """
@@ -51,7 +52,15 @@ def main() -> None:
         if not grasp.success:
             ends["not held"] += 1
             continue
-        ends[prim.place(0.45, 0.1, d.yaw % math.pi).reason] += 1
+        # A stuck release grips the object again (``Primitives._grip_again``): place it again,
+        # a little further on and turned, until it is let go of.
+        path = []
+        for k in range(4):
+            path.append(prim.place(0.45 + 0.05 * k, 0.1, d.yaw % math.pi + k * math.pi / 4).reason)
+            if not prim.holding():
+                break
+            path[-1] += " (gripped again)"
+        ends[" > ".join(path)] += 1
     print(args.object, dict(ends))
     world.close()
 
