@@ -195,6 +195,17 @@ def test_the_turn_stays_near_the_matchers_estimate_and_avoids_a_failed_one():
     assert abs(math.remainder(d.turn - math.pi, 2 * math.pi)) == pytest.approx(math.radians(45))
 
 
+def test_the_matchers_estimate_refines_the_turn_within_one_rotation_step():
+    color, height, mask, goal_h = _block_scene()
+    policy = PlacePolicy(_tiny_net())  # 8 rotations: 45 degree steps
+    grasp = (0.5 - 0.256 + 0.14, -0.256 + 0.16)
+    now = np.where(mask, 0.0, height)
+    prior = math.pi / 2 + 0.1
+    d = policy.decide(color, goal_h, color, height, mask, grasp, 1.0, now, turn_prior=prior)
+    assert math.remainder(d.turn - prior, 2 * math.pi) == pytest.approx(0.0)
+    assert d.yaw == pytest.approx(wrist_yaw(1.0, d.turn))
+
+
 def test_the_grasp_yaw_is_chosen_so_the_expected_turn_is_reachable():
     from declutter.agents.placers.learned import grasp_yaw_for_turn
     from declutter.simulation.robot import WRIST_YAW_WINDOW

@@ -231,13 +231,25 @@ class PlacePolicy:
             return carry(grasp_xy, anchor, landing, float(angles[rr]))
 
         r, i, j, lift = self._near_best(score, r, i, j, yaws, now_height, fingertip_z, hand_at)
-        x, y = hand_at(r, i, j)
+        turn_by, yaw = float(angles[r]), yaws[r]
+        # The match picks the turn to a 10 degree step; the matcher's own estimate, when it
+        # falls within that step (and not near a turn that just failed), is finer (median
+        # error 1.7 degrees on rot-sel).
+        step = 2 * math.pi / len(angles)
+        failed = turn_distance(np.asarray(avoid_turns, dtype=float), turn_prior or 0.0) < AVOID_TURN
+        if turn_prior is not None and turn_distance(np.array([turn_by]), turn_prior)[0] <= step and not failed.any():
+            fine = turn_by + math.remainder(turn_prior - turn_by, 2 * math.pi)
+            fine_yaw = wrist_yaw(grasp_yaw, fine)
+            if fine_yaw is not None:
+                turn_by, yaw = fine, fine_yaw
+        landing = np.asarray(cell_to_world(i, j, self.workspace, cfg.input_stride))
+        x, y = carry(grasp_xy, anchor, landing, turn_by)
         return PlaceDecision(
             "goal",
             float(x),
             float(y),
-            yaws[r],
-            float(angles[r]),
+            yaw,
+            turn_by,
             float(logits[r, i, j]),
             none,
             float(overlap[r, i, j]),
