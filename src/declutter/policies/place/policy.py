@@ -119,6 +119,21 @@ def wrist_yaw(grasp_yaw: float, turn_by: float) -> float | None:
     return None
 
 
+def _refined_turn(
+    turn_by: float, yaw: float, step: float, grasp_yaw: float, turn_prior: float | None, avoid_turns
+) -> tuple[float, float]:
+    """(turn, closing-axis yaw at release): the match picks the turn to one rotation step (10
+    degrees); the matcher's own estimate, when it falls within that step, not near a turn that
+    just failed, and the wrist can make it, is finer (median error 1.7 degrees on rot-sel)."""
+    if turn_prior is None or turn_distance(np.array([turn_by]), turn_prior)[0] > step:
+        return turn_by, yaw
+    if (turn_distance(np.asarray(avoid_turns, dtype=float), turn_prior) < AVOID_TURN).any():
+        return turn_by, yaw
+    fine = turn_by + math.remainder(turn_prior - turn_by, 2 * math.pi)
+    fine_yaw = wrist_yaw(grasp_yaw, fine)
+    return (turn_by, yaw) if fine_yaw is None else (fine, fine_yaw)
+
+
 class PlacePolicy:
     def __init__(self, net: PlaceNet, workspace: WorkspaceConfig | None = None):
         self.net = net.eval()
@@ -225,25 +240,17 @@ class PlacePolicy:
             )
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
 
-        def hand_at(rr: int, ii: int, jj: int) -> np.ndarray:
-            """Where the grasp point goes if the anchor lands on cell (ii, jj) turned by rotation rr."""
+        def hand_at(rr: int, ii: int, jj: int, turn_by: float | None = None) -> np.ndarray:
+            """Where the grasp point goes if the anchor lands on cell (ii, jj) turned by rotation
+            rr (or by ``turn_by``, rad)."""
             landing = np.asarray(cell_to_world(ii, jj, self.workspace, cfg.input_stride))
-            return carry(grasp_xy, anchor, landing, float(angles[rr]))
+            return carry(grasp_xy, anchor, landing, float(angles[rr]) if turn_by is None else turn_by)
 
         r, i, j, lift = self._near_best(score, r, i, j, yaws, now_height, fingertip_z, hand_at)
-        turn_by, yaw = float(angles[r]), yaws[r]
-        # The match picks the turn to a 10 degree step; the matcher's own estimate, when it
-        # falls within that step (and not near a turn that just failed), is finer (median
-        # error 1.7 degrees on rot-sel).
-        step = 2 * math.pi / len(angles)
-        failed = turn_distance(np.asarray(avoid_turns, dtype=float), turn_prior or 0.0) < AVOID_TURN
-        if turn_prior is not None and turn_distance(np.array([turn_by]), turn_prior)[0] <= step and not failed.any():
-            fine = turn_by + math.remainder(turn_prior - turn_by, 2 * math.pi)
-            fine_yaw = wrist_yaw(grasp_yaw, fine)
-            if fine_yaw is not None:
-                turn_by, yaw = fine, fine_yaw
-        landing = np.asarray(cell_to_world(i, j, self.workspace, cfg.input_stride))
-        x, y = carry(grasp_xy, anchor, landing, turn_by)
+        turn_by, yaw = _refined_turn(
+            float(angles[r]), yaws[r], 2 * math.pi / len(angles), grasp_yaw, turn_prior, avoid_turns
+        )
+        x, y = hand_at(r, i, j, turn_by)
         return PlaceDecision(
             "goal",
             float(x),
