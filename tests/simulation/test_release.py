@@ -88,3 +88,50 @@ def test_an_object_stuck_on_release_is_gripped_again_and_kept_until_the_regrips_
         assert robot.moves[-1][0] == (0.5, 0.0, P.SAFE_Z)
     assert prim._set_down(0.5, 0.0, 0.3, z=0.05, rest_z=0.03, open_steps=1) == (False, "stuck")
     assert not prim.holding() and parked  # given up: parked with it, as before
+
+
+def _stuck_for_good(monkeypatch, free_aside: bool):
+    """Primitives whose held object no release and no regrip frees, and the aside spot frees or not."""
+    robot = GrippingRobot()
+    prim = P.Primitives(SimpleNamespace(robot=robot))
+    monkeypatch.setattr(P, "reachable_from_above", lambda *a: True)
+    monkeypatch.setattr(prim, "_caught", lambda: True)
+    monkeypatch.setattr(prim, "_lift_free", lambda x, y, *a: free_aside and (x, y) == P.ASIDE)
+    parked = []
+    monkeypatch.setattr(prim, "park", lambda: parked.append(True))
+    prim.grasp_z, prim.regrips = 0.03, P.MAX_REGRIPS
+    robot.closed = True
+    return prim, robot, parked
+
+
+def test_an_object_no_regrip_frees_waits_beside_the_workspace_not_over_the_base(monkeypatch):
+    prim, robot, parked = _stuck_for_good(monkeypatch, free_aside=False)
+    assert prim._set_down(0.5, 0.1, 0.3, z=0.05, rest_z=0.03, open_steps=1) == (False, "stuck")
+    assert not prim.holding() and not parked
+    assert robot.moves[-1][0] == (*P.ASIDE, P.SAFE_Z)  # the next move drops it there, in reach
+
+
+def test_an_object_freed_beside_the_workspace_is_left_there_and_the_hand_parks(monkeypatch):
+    prim, robot, parked = _stuck_for_good(monkeypatch, free_aside=True)
+    assert prim._set_down(0.5, 0.1, 0.3, z=0.05, rest_z=0.03, open_steps=1) == (False, "stuck")
+    assert not prim.holding() and parked
+    assert (*P.ASIDE, P.SAFE_Z) in [m[0] for m in robot.moves]
+
+
+def test_a_release_after_a_regrip_leaves_by_the_aside_spot(monkeypatch):
+    robot = GrippingRobot()
+    prim = P.Primitives(SimpleNamespace(robot=robot))
+    monkeypatch.setattr(P, "reachable_from_above", lambda *a: True)
+    monkeypatch.setattr(prim, "_lift_free", lambda *a: True)  # read free at the place
+    parked = []
+    monkeypatch.setattr(prim, "park", lambda: parked.append(True))
+    for caught, outcome in ((False, (True, "ok")), (True, (False, "stuck"))):
+        monkeypatch.setattr(prim, "_caught", lambda c=caught: c)
+        prim.grasp_z, prim.regrips, robot.closed = 0.03, 1, True
+        robot.moves.clear()
+        assert prim._set_down(0.5, 0.1, 0.3, z=0.05, rest_z=0.03, open_steps=1) == outcome
+        assert robot.moves[-1][0] == (*P.ASIDE, P.SAFE_Z) and parked.pop()
+    prim.grasp_z, prim.regrips, robot.closed = 0.03, 0, True  # no regrip: straight to the parking pose
+    robot.moves.clear()
+    assert prim._set_down(0.5, 0.1, 0.3, z=0.05, rest_z=0.03, open_steps=1) == (True, "ok")
+    assert (*P.ASIDE, P.SAFE_Z) not in [m[0] for m in robot.moves] and parked

@@ -16,6 +16,7 @@ from declutter.simulation.world import World
 
 SAFE_Z = 0.32  # grasp-target height for moves above the clutter
 PARK = (0.18, 0.0, 0.45)  # out of the camera's view of the workspace
+ASIDE = (0.50, -0.35)  # table beside the workspace, across from the bin, in reach: where a wedged object is left
 HELD_GAP = 0.004  # finger gap (m) above which something is between the fingers
 PUSH_LENGTH = 0.10
 RELEASE_LOAD_N = 0.5  # finger contact force above which a released object still hangs on
@@ -185,11 +186,42 @@ class Primitives:
         self.robot.open_gripper(steps=open_steps)
         held_at, self.grasp_z = self.grasp_z, None
         freed = self._lift_free(x, y, yaw, z, rest_z)
-        if not dropped and not freed and self.regrips < MAX_REGRIPS and self._grip_again(x, y, yaw, rest_z, held_at):
-            self.regrips += 1
-            return False, "stuck"  # in the hand again, over the spot: the agent plans another place
+        if not dropped and not freed:
+            if self.regrips < MAX_REGRIPS and self._grip_again(x, y, yaw, rest_z, held_at):
+                self.regrips += 1
+                return False, "stuck"  # in the hand again, over the spot: the agent plans another place
+            if self._caught():
+                self._set_aside(yaw, held_at)
+                return False, "stuck"
+        elif not dropped and self.regrips and self._set_aside(yaw, held_at):
+            return False, "stuck"  # gripped again askew, it had come along with the hand after all
         self.park()
         return not dropped and freed, "dropped" if dropped else "ok" if freed else "stuck"
+
+    def _set_aside(self, yaw: float, grasp_z: float) -> bool:
+        """Carry an object that no release and no regrip freed to the table beside the
+        workspace (``ASIDE``: in reach, out of the camera's view of the workspace) and try the
+        freeing moves there; True if it was still on the fingers when the hand got there.
+        Freed, the hand parks; if not, it waits over that spot instead of parking, so the next
+        move drops the object there. Parked with it, the hand dropped it at the next move in
+        front of the robot's base, out of reach, and the agent spent the rest of the episode
+        on it (rot-clutter-sel episodes 4 and 38 with the learned grasper: a foam brick). A
+        release after a regrip comes this way too: the brick gripped again sat tilted in the
+        hand, read free at its third release and was carried off to the parking pose
+        (episode 16)."""
+        x, y = ASIDE
+        turns = [t for t in (yaw, yaw - math.pi, yaw + math.pi) if Panda.wrist_can_turn_to(t)]
+        yaw = next((t for t in turns if reachable_from_above(self.robot, x, y, t, grasp_z)), None)
+        if yaw is None:
+            self.park()
+            return False
+        self.robot.move_to([x, y, SAFE_Z], yaw, slow=True, yaw_step=CARRY_YAW_STEP)
+        caught = self._caught()
+        if not caught or self._lift_free(x, y, yaw, grasp_z + PLACE_ABOVE_GRASP, grasp_z):
+            self.park()
+        else:
+            self.robot.move_to([x, y, SAFE_Z], yaw, slow=True)
+        return caught
 
     def _grip_again(self, x: float, y: float, yaw: float, rest_z: float, grasp_z: float) -> bool:
         """An object still wedged across the open fingers is gripped again where it rests and
@@ -198,7 +230,7 @@ class Primitives:
         of reach: a foam brick, a soup can lying down and a Rubik's cube over the bin, in
         rot-clutter-sel episodes 4, 5 and 28 with the learned grasper. The next place may
         stick again (the object sits in the hand as before): ``MAX_REGRIPS`` per grasp, then
-        the hand parks with it as before. Of 9 foam bricks stuck at their first place, 2 came
+        it is carried aside (``_set_aside``). Of 9 foam bricks stuck at their first place, 2 came
         free at the second and 1 at the third; 6 stayed stuck through four."""
         low = max(rest_z - REST_PRESS, FINGERTIP_BELOW_TARGET + 0.001)
         self.robot.move_to([x, y, low], yaw, slow=True)
