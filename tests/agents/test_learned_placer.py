@@ -80,19 +80,39 @@ def test_an_unpaired_piece_that_lifted_a_paired_one_goes_to_that_goal(monkeypatc
     assert np.array_equal(view.mask, (scene.current == 1) | (scene.current == 2))  # one template
 
 
-def test_a_paired_object_is_not_looked_at_again():
+def _lift_leaves(monkeypatch, scene, placer, stays: np.ndarray) -> None:
+    """The table after the grasp of instance 2: emptied but for ``stays``, the hand over (100, 120)."""
+    after = np.where(stays, scene.height, 0.0).astype(np.float32)
+    after[96:114, 112:128] = 0.35
+    monkeypatch.setattr(placer_module, "project_heightmap", lambda *a, **k: (scene.color, after))
+
+
+def test_what_a_paired_grasp_left_on_the_table_leaves_its_template(monkeypatch):
+    scene = _scene()
+    scene.current[100:110, 100:180] = 2  # the can and the cube beside it, merged into one instance
+    scene.height = np.where(scene.current >= 0, 0.03, 0.0).astype(np.float32)
+    placer = _placer(scene)
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.0, 0.0))
+    cube = np.zeros((N, N), bool)
+    cube[100:110, 150:180] = True
+    _lift_leaves(monkeypatch, scene, placer, stays=cube | (scene.current == 3))
+    placer._lift_checked = False
+    placer._drop_left_behind(_obs())
+    view, _ = placer._grasp
+    assert view.mask[100:110, 100:148].all() and not view.mask[:, 148:].any()  # the can, and its rim kept off
+    assert placer.last_left_behind == 10 * 32 and placer._matched  # still bound for the can's goal
+
+
+def test_a_paired_object_that_came_up_whole_keeps_its_template(monkeypatch):
     scene = _scene()
     placer = _placer(scene)
     placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.0, 0.0))
-
-    def second_look(obs):
-        raise AssertionError("a paired object's place needs no second look")
-
-    placer._adopt_lifted = second_look
-    img = np.zeros((480, 640, 3), np.uint8)
-    depth = np.full((480, 640), 1.0, np.float32)
-    obs = Observation(img, depth, img, depth, np.array([[615.0, 0, 320], [0, 615, 240], [0, 0, 1]]), np.eye(4), True)
-    placer.plan(obs)  # goes to its goal region (or a buffer): no look at what lifted
+    stays = np.zeros((N, N), bool)
+    stays[100:110, 136:140] = True  # a few cells at the rim read unchanged (depth noise)
+    _lift_leaves(monkeypatch, scene, placer, stays=stays | (scene.current == 3))
+    placer._drop_left_behind(_obs())
+    view, _ = placer._grasp
+    assert np.array_equal(view.mask, scene.current == 2) and placer.last_left_behind == 0
     assert placer.last_lifted == [] and np.array_equal(placer._region, scene.goal == 7)
 
 

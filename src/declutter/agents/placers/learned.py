@@ -15,10 +15,11 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from scipy.ndimage import binary_dilation
 
 from declutter.agents.base import Action, Observation, Placer
 from declutter.agents.graspers.masks import MaskSource, TargetView
-from declutter.policies.place.policy import PlacePolicy, grasp_point, wrist_yaw
+from declutter.policies.place.policy import OCCUPIED_HEIGHT, PlacePolicy, grasp_point, wrist_yaw
 from declutter.simulation.heightmap import project_heightmap
 from declutter.simulation.primitives import normalize_grasp_yaw, release_fingertip_z
 from declutter.simulation.robot import WRIST_YAW_WINDOW, Panda
@@ -30,6 +31,11 @@ BUFFER_LOOP_RADIUS = 0.04  # m
 LIFTED_DROP_M = 0.01
 LIFTED_SHARE = 0.5  # of the cells the hand does not hide
 HAND_ABOVE_M = 0.05
+# What the grasp left: cells of a paired instance still standing, unemptied, after the grasp.
+# This many (and this share of the instance) are another object merged with the held one.
+LEFT_MIN_CELLS = 120  # 4.8 cm²: a plum's footprint is about 20 cm²
+LEFT_MIN_SHARE = 0.15
+LEFT_GROW_CELLS = 2  # the rim of what stayed goes with it
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
 
 
@@ -56,6 +62,7 @@ class LearnedPlacer(Placer):
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
         self.last_lifted: list = []
+        self.last_left_behind = 0  # cells of the grasped instance that stayed on the table
 
     @classmethod
     def from_pretrained(
@@ -101,6 +108,7 @@ class LearnedPlacer(Placer):
             view = self.masks.view(obs, obj, ws)
         self._grasp = (view, action)
         self._obj, self._lift_checked, self.last_lifted = obj, self._stray is not None, []
+        self.last_left_behind = 0
         self._tries, self._put_back_tried = 0, False
         self._failed_turns: list[float] = []
         self._failed_buffers: list[tuple[float, float]] = []
@@ -149,19 +157,27 @@ class LearnedPlacer(Placer):
         b = self._last_buffer
         return b is not None and (grasp.x - b[0]) ** 2 + (grasp.y - b[1]) ** 2 < BUFFER_LOOP_RADIUS**2
 
+    def _table_after_lift(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        """(gone, seen): heightmap cells the grasp emptied, and the cells that can tell (one
+        projection, ~35 ms). The hand holds the object over the grasp point now, and the arm
+        hides cells from the camera: neither tells anything (the arm hid a screwdriver 30 cm
+        from the grasp)."""
+        view, _ = self._grasp
+        ws = self.policy.workspace
+        _, now = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, ws, unseen_height=np.nan)
+        seen = np.isfinite(now) & (now < view.height + HAND_ABOVE_M)
+        return view.height - now > LIFTED_DROP_M, seen
+
     def _adopt_lifted(self, obs: Observation) -> None:
         """For an unpaired object, compare the table before and after the grasp: if a paired
         instance came up with it, the segmentation had cut one object in two and the held
         object is that target (a screwdriver's handle cut off its shaft went to the bin), and
-        both pieces make its template. Only then: the look costs a projection (~35 ms)."""
+        both pieces make its template."""
         self._lift_checked = True
         view, grasp = self._grasp
         ws = self.policy.workspace
-        _, now = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, ws, unseen_height=np.nan)
-        # The hand holds the object over the grasp point now, and the arm hides cells from the
-        # camera: neither tells anything (the arm hid a screwdriver 30 cm from the grasp).
-        seen = np.isfinite(now) & (now < view.height + HAND_ABOVE_M)
-        lifted = self.masks.lifted_with(obs, self._obj, view.height - now > LIFTED_DROP_M, seen, LIFTED_SHARE)
+        gone, seen = self._table_after_lift(obs)
+        lifted = self.masks.lifted_with(obs, self._obj, gone, seen, LIFTED_SHARE)
         self.last_lifted = lifted
         for j in lifted:
             region = self.masks.goal_region(obs, j, ws)
@@ -172,11 +188,31 @@ class LearnedPlacer(Placer):
                 self._grasp = (TargetView(view.color, view.height, mask), grasp)
                 return
 
+    def _drop_left_behind(self, obs: Observation) -> None:
+        """For a paired object, the part of its instance that stayed on the table is another
+        object the segmentation merged with it: the template and its centre are the part that
+        came up. A soup can merged with the Rubik's cube beside it was matched as the pair,
+        centred 4 cm off the can, and set down 7 cm off its goal, off the workspace; the cube
+        then took the can's goal and the can went to the bin (rot-sel episode 57)."""
+        self._lift_checked = True
+        view, grasp = self._grasp
+        gone, seen = self._table_after_lift(obs)
+        stayed = view.mask & seen & ~gone & (view.height > OCCUPIED_HEIGHT)
+        total = int(view.mask.sum())
+        if stayed.sum() < max(LEFT_MIN_CELLS, LEFT_MIN_SHARE * total) or (view.mask & gone).sum() < LEFT_MIN_CELLS:
+            return
+        held = view.mask & ~binary_dilation(stayed, iterations=LEFT_GROW_CELLS)
+        self.last_left_behind = total - int(held.sum())
+        self._grasp = (TargetView(view.color, view.height, held), grasp)
+
     def plan(self, obs: Observation) -> Action:
         if self._grasp is None or obs.rgb is None:
             return Action("place_in_bin", info={"why": "no grasp view"})
-        if not self._lift_checked and self.use_matching and not self._matched:
-            self._adopt_lifted(obs)
+        if not self._lift_checked and self.use_matching:
+            if self._matched:
+                self._drop_left_behind(obs)
+            else:
+                self._adopt_lifted(obs)
         view, grasp = self._grasp
         if self._stray is None and not self._matched and not self._maybe:
             return Action("place_in_bin", info={"why": "matched to no goal object"})
