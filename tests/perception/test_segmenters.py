@@ -198,3 +198,26 @@ def test_an_object_split_off_a_merged_instance_is_scored_and_can_pair_with_its_g
     assert matcher.pair_leftovers([new], [b]) == {}
     matcher.score_new_instances(labels, [new])
     assert matcher.pair_leftovers([new], [b]) == {new: b}
+
+
+def test_a_piece_split_off_a_placed_instance_takes_its_goal_from_a_less_similar_object():
+    # rot-swap-sel episode 29: the plum, merged with the placed can, is cut out as instance 5; the
+    # brick (4), a non-target, had been paired with the plum's goal 8 meanwhile.
+    from types import SimpleNamespace
+
+    from declutter.perception.matching.matcher import LearnedMatcher
+
+    matcher = LearnedMatcher.__new__(LearnedMatcher)
+    matcher.model = SimpleNamespace(config=SimpleNamespace(min_similarity=0.3))
+    sim = np.array([[0.92, 0.2, 0.7], [0.97, 1.36, 1.8]])  # goals 7 (the can's), 8; instances 1 (can), 4, 5
+    matcher.last = {"similarity": sim, "goal_ids": [7, 8], "ids": [1, 4, 5]}
+    match = {1: 7, 4: 8, 5: None}
+    assert matcher.pair_new_instances(match, [5], keep={1}) == {1: 7, 4: None, 5: 8}
+    # Less like the goal than its partner, or below the threshold: nothing changes.
+    matcher.last["similarity"] = np.array([[0.92, 0.2, 0.7], [0.97, 1.36, 1.2]])
+    assert matcher.pair_new_instances(match, [5], keep={1}) == match
+    matcher.last["similarity"] = np.array([[0.92, 0.2, 0.7], [0.97, -1.0, 0.2]])
+    assert matcher.pair_new_instances({1: 7, 4: None, 5: None}, [5], keep={1}) == {1: 7, 4: None, 5: None}
+    # The placed object's goal is never taken from it.
+    matcher.last["similarity"] = np.array([[0.92, 0.2, 2.0], [0.97, 1.36, 0.1]])
+    assert matcher.pair_new_instances(match, [5], keep={1}) == match

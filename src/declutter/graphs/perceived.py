@@ -133,6 +133,7 @@ def perceive(
     new = sorted(spilled.keys() - match.keys())
     if new:
         matcher.score_new_instances(current, new)
+        spilled = matcher.pair_new_instances(spilled, new, done)
     match = spilled
     pieces = fragments(current, match)
     unfilled = unfilled_goals(current, goal, match)

@@ -59,6 +59,12 @@ class Matcher(ABC):
         (``labels``, with the new ``ids``) against the goal, so that :meth:`pair_leftovers`
         can pair them too. Nothing to do by default."""
 
+    def pair_new_instances(self, match: dict[int, int | None], new: list[int], keep: set[int]) -> dict[int, int | None]:
+        """``match`` with each of the ``new`` instances (scored by :meth:`score_new_instances`)
+        paired with the goal it resembles most, if it resembles it more than what is paired with
+        it now; goals of ``keep`` (placed objects) stay theirs. Unchanged by default."""
+        return match
+
 
 def instance_ids(segmentation: np.ndarray) -> list[int]:
     return [int(i) for i in np.unique(segmentation) if i >= 0]

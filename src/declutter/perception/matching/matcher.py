@@ -145,6 +145,32 @@ class LearnedMatcher(Matcher):
             "ids": list(self.last["ids"]) + list(ids),
         }
 
+    def pair_new_instances(self, match: dict[int, int | None], new: list[int], keep: set[int]) -> dict[int, int | None]:
+        """A piece split off a placed instance was no part of the first pairing, made on the
+        merged one, and another object may have taken its goal meanwhile: a plum buffered
+        beside the soup can's goal merged with the can once it was placed there, and the foam
+        brick, a non-target, was paired with the plum's goal (similarity 1.36 against the
+        plum's 1.80), placed on it, and the plum went to the bin (rot-swap-sel episode 29)."""
+        sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
+        if sim is None or not new or not len(g_ids):
+            return match
+        col = {i: k for k, i in enumerate(c_ids)}
+        held = {match.get(i) for i in keep}
+        rows = [r for r, g in enumerate(g_ids) if g not in held]
+        out = dict(match)
+        for i in sorted(new, key=lambda i: -float(sim[rows, col[i]].max()) if rows and i in col else 0.0):
+            if i not in col or not rows:
+                continue
+            r = max(rows, key=lambda r: sim[r, col[i]])
+            best, g = float(sim[r, col[i]]), g_ids[r]
+            holders = [j for j, h in out.items() if h == g]
+            if best >= self.model.config.min_similarity and all(sim[r, col[j]] < best for j in holders if j in col):
+                for j in holders:
+                    out[j] = None
+                out[i] = g
+                rows.remove(r)
+        return out
+
     def pair_leftovers(self, leftovers: list[int], goals: list[int]) -> dict[int, int]:
         sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
         if sim is None or not leftovers or not goals:
