@@ -221,3 +221,24 @@ def test_a_piece_split_off_a_placed_instance_takes_its_goal_from_a_less_similar_
     # The placed object's goal is never taken from it.
     matcher.last["similarity"] = np.array([[0.92, 0.2, 2.0], [0.97, 1.36, 0.1]])
     assert matcher.pair_new_instances(match, [5], keep={1}) == match
+
+
+def test_an_unmoved_object_keeps_its_last_pairing_to_a_goal_or_to_none():
+    # rot-sel episode 9: the screwdriver (a non-target, left unpaired) lay still while a missed
+    # grasp knocked the Rubik's cube away; re-paired from scratch it took the cube's goal.
+    from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
+
+    matcher = LearnedMatcher.__new__(LearnedMatcher)
+    matcher.cfg = MatcherConfig(still_iou=0.5, still_bonus=0.5)
+    matcher._goal = ("goal", None, None)
+    before = np.full((32, 32), -1, np.int32)
+    before[2:10, 2:10], before[20:28, 20:28], before[2:6, 20:30] = 0, 1, 2
+    matcher.observe_pairing(before, {0: 7, 1: None, 2: 8})
+    now = np.full((32, 32), -1, np.int32)
+    now[3:11, 2:10] = 5  # object 0 nudged by a cell: IoU 0.78, still the same object
+    now[20:28, 20:28] = 6  # object 1, where it was
+    now[12:16, 2:12] = 4  # object 2 moved away: no prior for it
+    prior = matcher._still_prior(now, [7, 8], [4, 5, 6])
+    assert prior.tolist() == [[0.0, 0.5, -0.5], [0.0, 0.0, -0.5]]
+    matcher._goal = ("another goal image", None, None)  # a new episode's goal: nothing carries over
+    assert not matcher._still_prior(now, [7, 8], [4, 5, 6]).any()

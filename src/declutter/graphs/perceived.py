@@ -145,6 +145,7 @@ def perceive(
             done = placed(current, goal, match, ws, settled)
             pieces = fragments(current, match)
             unfilled = unfilled_goals(current, goal, match)
+    matcher.observe_pairing(current, match)
     return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame)
 
 

@@ -59,6 +59,10 @@ class Matcher(ABC):
         (``labels``, with the new ``ids``) against the goal, so that :meth:`pair_leftovers`
         can pair them too. Nothing to do by default."""
 
+    def observe_pairing(self, labels: np.ndarray, match: dict[int, int | None]) -> None:
+        """The caller's final pairing of the last :meth:`match`'s frame (``labels``: its
+        top-down instance map), for a matcher that keeps unmoved objects' pairings."""
+
     def pair_new_instances(self, match: dict[int, int | None], new: list[int], keep: set[int]) -> dict[int, int | None]:
         """``match`` with each of the ``new`` instances (scored by :meth:`score_new_instances`)
         paired with the goal it resembles most, if it resembles it more than what is paired with

@@ -43,6 +43,11 @@ class MatcherConfig:
     # fills at this much lower similarity: a target the first pairing missed (toppled, or merged
     # with a neighbour then) is the likeliest thing to fill it; the bin would lose it for good.
     leftover_similarity: float = -0.5
+    # An instance that lies where one lay at the last pairing (footprint IoU at least
+    # ``still_iou``) is that object, unmoved: its pairing then, to a goal or to none, gets this
+    # much more (see ``LearnedMatcher.observe_pairing``).
+    still_iou: float = 0.5
+    still_bonus: float = 0.5
 
 
 class LearnedMatcher(Matcher):
@@ -54,9 +59,46 @@ class LearnedMatcher(Matcher):
         self.model.eval()
         self._goal: tuple = (None, None, None)
         self.last: dict = {}
+        self._previous: tuple | None = None  # (goal key, top-down labels, pairing) of the last frame
 
     def reset(self, ground_truth=None) -> None:
         self._goal = (None, None, None)
+        self._previous = None
+
+    def observe_pairing(self, labels: np.ndarray, match: dict[int, int | None]) -> None:
+        """The caller's final pairing of this frame's top-down ``labels`` (after its own
+        corrections), which the next :meth:`match` keeps for objects that have not moved.
+        Re-paired from scratch at every frame, a non-target the matcher had left alone for
+        two steps took the goal of a Rubik's cube a missed grasp had knocked over, and the
+        cube, no longer recognised, went to the bin (rot-sel episode 9)."""
+        self._previous = (self._goal[0], labels.copy(), dict(match))
+
+    def _still_prior(self, labels: np.ndarray, g_ids: list, c_ids: list) -> np.ndarray:
+        """(goals, instances) bonus for the pairings of unmoved objects (``still_iou``)."""
+        prior = np.zeros((len(g_ids), len(c_ids)), dtype=np.float32)
+        prev, c = self._previous, self.cfg
+        if prev is None or not c.still_bonus or prev[0] != self._goal[0] or prev[1].shape != labels.shape:
+            return prior
+        _, before, paired = prev
+        now_ok, before_ok = labels >= 0, before >= 0
+        if not now_ok.any() or not before_ok.any():
+            return prior
+        base = int(before.max()) + 1
+        both = now_ok & before_ok
+        codes, overlap = np.unique(labels[both].astype(np.int64) * base + before[both], return_counts=True)
+        n_now = np.bincount(labels[now_ok])
+        n_before = np.bincount(before[before_ok])
+        col, row = {i: k for k, i in enumerate(c_ids)}, {g: r for r, g in enumerate(g_ids)}
+        for code, shared in zip(codes, overlap):
+            i, j = divmod(int(code), base)
+            if i not in col or j not in paired or shared / (n_now[i] + n_before[j] - shared) < c.still_iou:
+                continue
+            g = paired[j]
+            if g is None:
+                prior[:, col[i]] -= c.still_bonus
+            elif g in row:
+                prior[row[g], col[i]] += c.still_bonus
+        return prior
 
     @torch.no_grad()
     def describe(self, scene: TopDownScene, ids: list[int] | None = None) -> tuple[list[int], np.ndarray]:
@@ -94,11 +136,12 @@ class LearnedMatcher(Matcher):
                     )
                     similarity[r, k] += c.template_weight * score
         if len(g_ids) and len(c_ids):
-            rows, cols = linear_sum_assignment(-similarity)
+            scored = similarity + self._still_prior(cur.labels, g_ids, c_ids)
+            rows, cols = linear_sum_assignment(-scored)
             for r, k in zip(rows, cols):
-                if similarity[r, k] >= self.model.config.min_similarity:
+                if scored[r, k] >= self.model.config.min_similarity:
                     out[c_ids[k]] = g_ids[r]
-            self._pair_into_merged_goals(out, similarity, cur, goal_scene, g_ids, c_ids)
+            self._pair_into_merged_goals(out, scored, cur, goal_scene, g_ids, c_ids)
         self.last = {"current": cur, "goal": goal_scene, "similarity": similarity, "goal_ids": g_ids, "ids": c_ids}
         return out
 
