@@ -100,7 +100,9 @@ def test_what_a_paired_grasp_left_on_the_table_leaves_its_template(monkeypatch):
     placer._drop_left_behind(_obs())
     view, _ = placer._grasp
     assert view.mask[100:110, 100:148].all() and not view.mask[:, 148:].any()  # the can, and its rim kept off
-    assert placer.last_left_behind == 10 * 32 and placer._matched  # still bound for the can's goal
+    assert placer.last_left_behind == 10 * 32
+    # The pairing was the merged instance's: the can goes to a buffer, never to the bin.
+    assert not placer._matched and placer._maybe and placer._region is None
 
 
 def test_a_paired_object_that_came_up_whole_keeps_its_template(monkeypatch):

@@ -111,11 +111,11 @@ def test_an_object_no_regrip_frees_waits_beside_the_workspace_not_over_the_base(
     assert robot.moves[-1][0] == (*P.ASIDE, P.SAFE_Z)  # the next move drops it there, in reach
 
 
-def test_an_object_freed_beside_the_workspace_is_left_there_and_the_hand_parks(monkeypatch):
+def test_an_object_freed_beside_the_workspace_is_left_there_and_the_hand_waits_over_it(monkeypatch):
     prim, robot, parked = _stuck_for_good(monkeypatch, free_aside=True)
     assert prim._set_down(0.5, 0.1, 0.3, z=0.05, rest_z=0.03, open_steps=1) == (False, "stuck")
-    assert not prim.holding() and parked
-    assert (*P.ASIDE, P.SAFE_Z) in [m[0] for m in robot.moves]
+    assert not prim.holding() and not parked  # read free is not always free: no parking with it
+    assert robot.moves[-1][0] == (*P.ASIDE, P.SAFE_Z)
 
 
 def test_a_release_after_a_regrip_leaves_by_the_aside_spot(monkeypatch):
@@ -130,7 +130,7 @@ def test_a_release_after_a_regrip_leaves_by_the_aside_spot(monkeypatch):
         prim.grasp_z, prim.regrips, robot.closed = 0.03, 1, True
         robot.moves.clear()
         assert prim._set_down(0.5, 0.1, 0.3, z=0.05, rest_z=0.03, open_steps=1) == outcome
-        assert robot.moves[-1][0] == (*P.ASIDE, P.SAFE_Z) and parked.pop()
+        assert robot.moves[-1][0] == (*P.ASIDE, P.SAFE_Z) and not parked
     prim.grasp_z, prim.regrips, robot.closed = 0.03, 0, True  # no regrip: straight to the parking pose
     robot.moves.clear()
     assert prim._set_down(0.5, 0.1, 0.3, z=0.05, rest_z=0.03, open_steps=1) == (True, "ok")

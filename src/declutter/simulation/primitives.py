@@ -193,8 +193,8 @@ class Primitives:
             if self._caught():
                 self._set_aside(yaw, held_at)
                 return False, "stuck"
-        elif not dropped and self.regrips and self._set_aside(yaw, held_at):
-            return False, "stuck"  # gripped again askew, it had come along with the hand after all
+        elif not dropped and self.regrips:  # gripped again askew, it may have come along with the hand
+            return (False, "stuck") if self._set_aside(yaw, held_at) else (True, "ok")
         self.park()
         return not dropped and freed, "dropped" if dropped else "ok" if freed else "stuck"
 
@@ -202,8 +202,8 @@ class Primitives:
         """Carry an object that no release and no regrip freed to the table beside the
         workspace (``ASIDE``: in reach, out of the camera's view of the workspace) and try the
         freeing moves there; True if it was still on the fingers when the hand got there.
-        Freed, the hand parks; if not, it waits over that spot instead of parking, so the next
-        move drops the object there. Parked with it, the hand dropped it at the next move in
+        The hand then waits over that spot instead of parking, so that an object still on the
+        fingers drops there at the next move. Parked with it, the hand dropped it at the next move in
         front of the robot's base, out of reach, and the agent spent the rest of the episode
         on it (rot-clutter-sel episodes 4 and 38 with the learned grasper: a foam brick). A
         release after a regrip comes this way too: the brick gripped again sat tilted in the
@@ -217,10 +217,11 @@ class Primitives:
             return False
         self.robot.move_to([x, y, SAFE_Z], yaw, slow=True, yaw_step=CARRY_YAW_STEP)
         caught = self._caught()
-        if not caught or self._lift_free(x, y, yaw, grasp_z + PLACE_ABOVE_GRASP, grasp_z):
-            self.park()
-        else:
-            self.robot.move_to([x, y, SAFE_Z], yaw, slow=True)
+        if caught:
+            self._lift_free(x, y, yaw, grasp_z + PLACE_ABOVE_GRASP, grasp_z)
+        # The hand waits here, read free or not, instead of parking: a brick read free here
+        # still hung on and fell in front of the base on the way to the parking pose (rot 98).
+        self.robot.move_to([x, y, SAFE_Z], yaw, slow=True)
         return caught
 
     def _grip_again(self, x: float, y: float, yaw: float, rest_z: float, grasp_z: float) -> bool:

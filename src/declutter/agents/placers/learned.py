@@ -191,9 +191,12 @@ class LearnedPlacer(Placer):
     def _drop_left_behind(self, obs: Observation) -> None:
         """For a paired object, the part of its instance that stayed on the table is another
         object the segmentation merged with it: the template and its centre are the part that
-        came up. A soup can merged with the Rubik's cube beside it was matched as the pair,
-        centred 4 cm off the can, and set down 7 cm off its goal, off the workspace; the cube
-        then took the can's goal and the can went to the bin (rot-sel episode 57)."""
+        came up, and it goes to a buffer, to be paired on its own at the next look. A soup can
+        merged with the Rubik's cube beside it was matched as the pair, centred 4 cm off the
+        can, and set down 7 cm off its goal, off the workspace; the cube then took the can's
+        goal and the can went to the bin (rot-sel episode 57). The pairing was the merged
+        instance's: a spoon and the cube beside it were paired with the spoon's goal, the
+        grasp took the cube, and set on the spoon's goal it knocked the can over (rot 79)."""
         self._lift_checked = True
         view, grasp = self._grasp
         gone, seen = self._table_after_lift(obs)
@@ -204,6 +207,7 @@ class LearnedPlacer(Placer):
         held = view.mask & ~binary_dilation(stayed, iterations=LEFT_GROW_CELLS)
         self.last_left_behind = total - int(held.sum())
         self._grasp = (TargetView(view.color, view.height, held), grasp)
+        self._region, self._matched, self._turn_prior, self._maybe = None, False, None, True
 
     def plan(self, obs: Observation) -> Action:
         if self._grasp is None or obs.rgb is None:
