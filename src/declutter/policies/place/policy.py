@@ -38,6 +38,7 @@ RELEASE_LIFTS = (0.0, 0.02, 0.04)  # m: release heights tried above the usual on
 REGION_MARGIN = 2  # network cells around the matched goal footprint the grasp point may land on
 NEAR_CELLS = 2  # network cells around the best match that the gripper clearance search tries
 BUFFER_MARGIN = 2  # cells kept free around a buffer placement
+GOAL_MARGIN = 4  # cells (1.6 cm) a buffer placement keeps off every goal footprint
 AVOID_BUFFER_M = 0.05  # a buffer place the arm could not reach rules out the table this near it
 AVOID_TURN = math.radians(15)  # a failed turn rules out the turns this near it
 TURN_WINDOW = math.radians(45)  # turns further than this from the matcher's estimate are ruled out
@@ -358,9 +359,12 @@ class PlacePolicy:
         """Unturned, on free table that is no object's goal, nearest to where it lies (the
         footprint is centred on ``anchor``; the grasp point keeps its offset from it)."""
         cfg = self.cfg
-        blocked = np.maximum(now.numpy(), goal_occupied.astype(np.float32))
-        blocked = torch.from_numpy(blocked)
-        blocked = torch.nn.functional.max_pool2d(blocked[None, None], 2 * BUFFER_MARGIN + 1, 1, BUFFER_MARGIN)[0, 0]
+
+        def grown(cells: torch.Tensor, margin: int) -> torch.Tensor:
+            return torch.nn.functional.max_pool2d(cells[None, None], 2 * margin + 1, 1, margin)[0, 0]
+
+        goal = torch.from_numpy(goal_occupied.astype(np.float32))
+        blocked = torch.maximum(grown(now.float(), BUFFER_MARGIN), grown(goal, GOAL_MARGIN))
         # Off the grid counts as blocked: pad with ones so the whole footprint stays inside.
         edge = torch.ones(cfg.grid, cfg.grid)
         edge[3:-3, 3:-3] = 0
