@@ -257,3 +257,22 @@ def test_a_stray_seen_on_a_moved_grid_is_brought_back_to_the_nearest_free_spot_o
     b = ws.bounds
     # Whole on the workspace (the block is 8 cm along y) and as near to where it lay as that allows.
     assert abs(d.x - 0.5) < 0.01 and b[1, 0] + 0.04 <= d.y < b[1, 0] + 0.07
+
+
+def test_a_buffer_keeps_further_from_goals_than_from_what_stands_now():
+    # An object buffered 8 mm from a goal merged with the object placed on that goal later, and
+    # the segmenter's merged instance lost its pairing (rot-swap-sel episodes 1, 33 and 39).
+    color, height, mask, _ = _block_scene()
+    goal_h = np.where(mask, 0.04, 0.0).astype(np.float32)  # it lies on another object's goal
+    policy = PlacePolicy(_tiny_net())
+    view, grasp, now = TargetView(color, height, mask), (0.5 - 0.256 + 0.14, -0.256 + 0.16), np.where(mask, 0.0, height)
+    ws = policy.workspace
+
+    def gap_to_goal() -> float:
+        d = policy.decide_buffer(view, grasp, 0.0, now, goal_h)
+        assert d.to == "buffer"
+        goal = np.argwhere(goal_h > 0.01) * ws.pixel_size
+        placed = np.argwhere(mask) * ws.pixel_size + (np.array([d.x, d.y]) - np.asarray(grasp))
+        return float(np.min(np.linalg.norm(goal[:, None] - placed[None], axis=2)))
+
+    assert gap_to_goal() >= 0.015  # 8 mm before: the merge
