@@ -201,9 +201,10 @@ class LearnedMatcher(Matcher):
         held = {match.get(i) for i in keep}
         rows = [r for r, g in enumerate(g_ids) if g not in held]
         out = dict(match)
-        for i in sorted(new, key=lambda i: -float(sim[rows, col[i]].max()) if rows and i in col else 0.0):
-            if i not in col or not rows:
-                continue
+        scored = [i for i in new if i in col]
+        for i in sorted(scored, key=lambda i: -float(sim[rows, col[i]].max()) if rows else 0.0):
+            if not rows:
+                break
             r = max(rows, key=lambda r: sim[r, col[i]])
             best, g = float(sim[r, col[i]]), g_ids[r]
             holders = [j for j, h in out.items() if h == g]

@@ -120,6 +120,11 @@ def wrist_yaw(grasp_yaw: float, turn_by: float) -> float | None:
     return None
 
 
+def grown(cells: torch.Tensor, margin: int) -> torch.Tensor:
+    """(G, G) 0/1 cells dilated by ``margin`` cells each way (a square neighbourhood)."""
+    return torch.nn.functional.max_pool2d(cells[None, None], 2 * margin + 1, 1, margin)[0, 0]
+
+
 def _refined_turn(
     turn_by: float, yaw: float, step: float, grasp_yaw: float, turn_prior: float | None, avoid_turns
 ) -> tuple[float, float]:
@@ -305,8 +310,7 @@ class PlacePolicy:
         region = torch.from_numpy(pooled(goal_region, self.cfg.input_stride).astype(np.float32))
         if not region.any():
             return None
-        k = 2 * REGION_MARGIN + 1
-        return torch.nn.functional.max_pool2d(region[None, None], k, 1, REGION_MARGIN)[0, 0].numpy() > 0.5
+        return grown(region, REGION_MARGIN).numpy() > 0.5
 
     def _full(self, maps: np.ndarray, window: tuple[int, int, int, int] | None, fill: float) -> np.ndarray:
         """(R, G, G) maps from a window's (see ``correlate``), ``fill`` outside it."""
@@ -359,10 +363,6 @@ class PlacePolicy:
         """Unturned, on free table that is no object's goal, nearest to where it lies (the
         footprint is centred on ``anchor``; the grasp point keeps its offset from it)."""
         cfg = self.cfg
-
-        def grown(cells: torch.Tensor, margin: int) -> torch.Tensor:
-            return torch.nn.functional.max_pool2d(cells[None, None], 2 * margin + 1, 1, margin)[0, 0]
-
         goal = torch.from_numpy(goal_occupied.astype(np.float32))
         blocked = torch.maximum(grown(now.float(), BUFFER_MARGIN), grown(goal, GOAL_MARGIN))
         # Off the grid counts as blocked: pad with ones so the whole footprint stays inside.
