@@ -22,6 +22,7 @@ from tqdm import tqdm
 
 from declutter.agents.sequencers.graph import ged_similarity
 from declutter.policies.simgnn import SimGNN, SimGNNConfig, encode_pair
+from declutter.policies.simgnn.alignment import align
 from declutter.policies.simgnn.modeling import batch_graphs, graph_features
 from declutter.training.checkpoint import load_training_state, save_training_state
 from declutter.training.graph_pairs import GraphPair, load_pairs
@@ -35,18 +36,33 @@ class SequencerTrainConfig:
     lr: float = 2e-3
     weight_decay: float = 5e-4
     seed: int = 0
-    # Besides the paper's cross-entropy, a pairwise logistic ranking term among the candidates
-    # of one sequencing decision: the sequencer only uses which candidate scores highest, and
-    # their similarities often differ by less than the regression error.
-    rank_weight: float = 0.5
+    # Besides the paper's cross-entropy, a term on the candidates of one sequencing decision:
+    # the sequencer only uses which candidate scores highest, and their similarities often
+    # differ by less than the regression error. "difference" (the squared error of candidate
+    # differences) keeps the regression calibrated; "logistic" ranking, used before, pulled the
+    # held-out MSE from 5e-4 to 7e-3 (README, SimGNN).
+    rank_weight: float = 100.0
+    rank_loss: str = "difference"
+
+    def __post_init__(self):
+        if self.rank_loss not in ("difference", "logistic"):
+            raise ValueError(f"unknown rank_loss {self.rank_loss!r}; choose difference or logistic")
 
 
-def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator | None):
+def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator | None, aligned: dict | None = None):
+    """``aligned``: a cache of each pair's :func:`align` (the same every epoch), by ``id``."""
     g1s, g2s, x1, x2, y, extra = [], [], [], [], [], []
     for p in pairs:
         g1, g2 = p.graphs()
-        a, b = encode_pair(g1, g2, cfg, rng)
-        extra.append(graph_features(g1, g2))
+        al = None
+        if cfg.correspondence_features:
+            al = aligned.get(id(p)) if aligned is not None else None
+            if al is None:
+                al = align(g1, g2)
+                if aligned is not None:
+                    aligned[id(p)] = al
+        a, b = encode_pair(g1, g2, cfg, rng, alignment=al)
+        extra.append(graph_features(g1, g2, cfg, al))
         g1s.append(g1.adjacency)
         g2s.append(g2.adjacency)
         x1.append(a)
@@ -77,6 +93,18 @@ def _decision_batches(pairs: list[GraphPair], batch_size: int, rng: np.random.Ge
     return batches
 
 
+def difference_loss(logits: torch.Tensor, y: torch.Tensor, group: torch.Tensor) -> torch.Tensor:
+    """Mean squared error of the similarity differences between candidates of one group: the
+    sequencer compares candidates, and unlike a logistic ranking term this one is zero at the
+    true similarities, so it does not pull the regression off them."""
+    same = (group[:, None] == group[None, :]) & ~torch.eye(len(y), dtype=torch.bool)
+    if not same.any():
+        return logits.sum() * 0.0
+    p = torch.sigmoid(logits)
+    err = (p[:, None] - p[None, :]) - (y[:, None] - y[None, :])
+    return err[same].pow(2).mean()
+
+
 def ranking_loss(logits: torch.Tensor, y: torch.Tensor, group: torch.Tensor) -> torch.Tensor:
     """Mean softplus(-(s_i - s_j)) over pairs of one group where candidate i is truly better."""
     better = (group[:, None] == group[None, :]) & (y[:, None] > y[None, :] + 1e-6)
@@ -86,13 +114,13 @@ def ranking_loss(logits: torch.Tensor, y: torch.Tensor, group: torch.Tensor) -> 
     return torch.nn.functional.softplus(-diff[better]).mean()
 
 
-def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256) -> dict:
+def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256, aligned: dict | None = None) -> dict:
     """Similarity MSE and how often the model's pick is an exact-GED pick, per decision."""
     model.eval()
     preds, truth = [], []
     with torch.no_grad():
         for i in range(0, len(pairs), batch_size):
-            g1, g2, extra, y = _batch(pairs[i : i + batch_size], model.config, None)
+            g1, g2, extra, y = _batch(pairs[i : i + batch_size], model.config, None, aligned)
             preds.append(torch.sigmoid(model(g1, g2, extra)))
             truth.append(y)
     pred = torch.cat(preds).numpy() if preds else np.zeros(0)
@@ -143,6 +171,7 @@ def train_sequencer(
     if start == 0:
         log_path.write_text("epoch,train_loss,test_mse,pick_agreement,seconds\n")
     loss_fn = torch.nn.BCEWithLogitsLoss()
+    aligned: dict = {}  # each pair's alignment, computed in its first epoch
     result: dict = {}
     last = tc.epochs if stop_after is None else min(tc.epochs, stop_after)
     for epoch in range(start, last):
@@ -154,7 +183,7 @@ def train_sequencer(
         batches = _decision_batches(train, tc.batch_size, rng)
         for idx in tqdm(batches, desc=f"epoch {epoch + 1}/{tc.epochs}", disable=not progress, leave=False):
             chunk = [train[k] for k in idx]
-            g1, g2, extra, y = _batch(chunk, model.config, rng)
+            g1, g2, extra, y = _batch(chunk, model.config, rng, aligned)
             logits = model(g1, g2, extra)
             loss = loss_fn(logits, y)
             if tc.rank_weight > 0:
@@ -162,12 +191,13 @@ def train_sequencer(
                 group = torch.tensor(
                     [hash((p.scene, p.state)) if p.removed is not None else -1 - i for i, p in enumerate(chunk)]
                 )
-                loss = loss + tc.rank_weight * ranking_loss(logits, y, group)
+                rank = {"difference": difference_loss, "logistic": ranking_loss}[tc.rank_loss]
+                loss = loss + tc.rank_weight * rank(logits, y, group)
             opt.zero_grad()
             loss.backward()
             opt.step()
             losses.append(float(loss.detach()))
-        result = evaluate_pairs(model, test)
+        result = evaluate_pairs(model, test, aligned=aligned)
         with log_path.open("a", newline="") as f:
             csv.writer(f).writerow(
                 [epoch + 1, np.mean(losses), result["mse"], result["pick_agreement"], round(time.time() - t0, 1)]

@@ -22,4 +22,10 @@ class SimGNNScorer(GraphScorer):
         self.model = SimGNN.from_pretrained(weights)
 
     def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
-        return self.model.similarity(graphs, goal)
+        # Taking out one of several interchangeable objects (isolated non-targets) leaves the
+        # same labelled graph: score it once (its alignment is most of the cost).
+        keys = [(tuple(map(str, g.labels)), g.adjacency.tobytes()) for g in graphs]
+        first = {k: n for n, k in reversed(list(enumerate(keys)))}
+        unique = sorted(set(first.values()))
+        scores = dict(zip(unique, self.model.similarity([graphs[n] for n in unique], goal)))
+        return np.array([scores[first[k]] for k in keys], dtype=float)

@@ -5,22 +5,38 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from declutter.policies.pretrained import JsonConfig
+from declutter.policies.simgnn.alignment import NODE_FEATURES, PAIR_FEATURES
 
 
 @dataclass(frozen=True)
 class SimGNNConfig(JsonConfig):
     max_identities: int = 24  # distinct goal objects a graph pair may name (one-hot slots)
-    gcn_dims: tuple[int, ...] = (64, 64, 32)
-    tensor_neurons: int = 16  # neural tensor network slices
+    gcn_dims: tuple[int, ...] = (128, 128, 64)
+    tensor_neurons: int = 32  # neural tensor network slices
     bins: int = 16  # pairwise node-similarity histogram
-    hidden: int = 32
+    hidden: int = 64
     structure_features: bool = True  # per vertex: label also in the other graph, degree, isolated
     graph_features: bool = True  # to the head: vertex and edge counts of both graphs, shared labels
+    # Per vertex: what a quick mapping (the exact solver's first upper bound) does to it; to
+    # the head: that mapping's cost and a lower bound (policies/simgnn/alignment.py).
+    correspondence_features: bool = True
+    # The output is a correction to that mapping's similarity (its logit is added), so the
+    # network starts from the bound and learns how far below it the exact distance lies.
+    bound_skip: bool = True
+
+    def __post_init__(self):
+        if self.bound_skip and not self.correspondence_features:
+            raise ValueError("bound_skip adds the alignment's bound: it needs correspondence_features")
 
     @property
     def in_features(self) -> int:
-        return self.max_identities + 2 + (3 if self.structure_features else 0)  # + robot, + non-target
+        extra = (3 if self.structure_features else 0) + (NODE_FEATURES if self.correspondence_features else 0)
+        return self.max_identities + 2 + extra  # + robot, + non-target
+
+    @property
+    def structure_dim(self) -> int:
+        return 3 if self.structure_features else 0
 
     @property
     def graph_feature_dim(self) -> int:
-        return 5 if self.graph_features else 0
+        return (5 if self.graph_features else 0) + (PAIR_FEATURES if self.correspondence_features else 0)

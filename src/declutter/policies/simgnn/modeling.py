@@ -15,13 +15,21 @@ from torch import nn
 
 from declutter.graphs.scene_graph import NON_TARGET, ROBOT, SceneGraph
 from declutter.policies.pretrained import Pretrained
+from declutter.policies.simgnn.alignment import Alignment, align
 from declutter.policies.simgnn.configuration import SimGNNConfig
 
 
 def encode_pair(
-    g1: SceneGraph, g2: SceneGraph, cfg: SimGNNConfig, rng: np.random.Generator | None = None
+    g1: SceneGraph,
+    g2: SceneGraph,
+    cfg: SimGNNConfig,
+    rng: np.random.Generator | None = None,
+    alignment: Alignment | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One-hot features (n1, F) and (n2, F) for a pair; slots shared by equal labels."""
+    """One-hot features (n1, F) and (n2, F) for a pair; slots shared by equal labels.
+    ``alignment``: the pair's :func:`align`, if already computed."""
+    if cfg.correspondence_features and alignment is None:
+        alignment = align(g1, g2)
     others = [x for x in list(g2.labels) + list(g1.labels) if x not in (ROBOT, NON_TARGET)]
     distinct = list(dict.fromkeys(others))
     if len(distinct) > cfg.max_identities:
@@ -32,26 +40,38 @@ def encode_pair(
     slots = rng.permutation(cfg.max_identities)[: len(distinct)] if rng is not None else np.arange(len(distinct))
     slot = {ROBOT: 0, NON_TARGET: 1, **{x: 2 + int(s) for x, s in zip(distinct, slots)}}
 
-    def feats(g: SceneGraph, other: SceneGraph) -> np.ndarray:
+    def feats(g: SceneGraph, other: SceneGraph, aligned: np.ndarray | None) -> np.ndarray:
         x = np.zeros((len(g), cfg.in_features), dtype=np.float32)
         x[np.arange(len(g)), [slot[lab] for lab in g.labels]] = 1.0
+        k = cfg.max_identities + 2
         if cfg.structure_features:
-            k = cfg.max_identities + 2
             other_labels = set(other.labels)
             deg = g.adjacency.sum(1)
             x[:, k] = [lab in other_labels and lab != NON_TARGET for lab in g.labels]
             x[:, k + 1] = deg / 5.0
             x[:, k + 2] = deg == 0
+        if cfg.correspondence_features:
+            x[:, k + cfg.structure_dim :] = aligned
         return x
 
-    return feats(g1, g2), feats(g2, g1)
+    nodes1, nodes2 = (alignment.nodes1, alignment.nodes2) if alignment is not None else (None, None)
+    return feats(g1, g2, nodes1), feats(g2, g1, nodes2)
 
 
-def graph_features(g1: SceneGraph, g2: SceneGraph) -> np.ndarray:
-    """Sizes of the pair, which any edit distance starts from: vertices, edges, shared labels."""
-    shared = len(set(g1.labels) & set(g2.labels) - {NON_TARGET})
-    e1, e2 = g1.adjacency.sum() / 2, g2.adjacency.sum() / 2
-    return np.array([len(g1) / 20, len(g2) / 20, e1 / 40, e2 / 40, shared / 20], dtype=np.float32)
+def graph_features(
+    g1: SceneGraph, g2: SceneGraph, cfg: SimGNNConfig | None = None, alignment: Alignment | None = None
+) -> np.ndarray:
+    """Sizes of the pair, which any edit distance starts from: vertices, edges, shared labels;
+    with ``correspondence_features``, the bounds of the pair's :func:`align`."""
+    cfg = cfg or SimGNNConfig()
+    parts = []
+    if cfg.graph_features:
+        shared = len(set(g1.labels) & set(g2.labels) - {NON_TARGET})
+        e1, e2 = g1.adjacency.sum() / 2, g2.adjacency.sum() / 2
+        parts += [len(g1) / 20, len(g2) / 20, e1 / 40, e2 / 40, shared / 20]
+    if cfg.correspondence_features:
+        parts += (alignment or align(g1, g2)).pair_features(len(g1), len(g2)).tolist()
+    return np.array(parts, dtype=np.float32)
 
 
 def batch_graphs(features: list[np.ndarray], adjacency: list[np.ndarray]):
@@ -123,18 +143,25 @@ class SimGNN(Pretrained, nn.Module):
         bilinear = torch.einsum("bi,kij,bj->bk", h1, self.ntn_w, h2)
         ntn = torch.relu(bilinear + self.ntn_v(torch.cat([h1, h2], dim=1)))
         parts = [ntn, self.histogram(u1, g1[2], u2, g2[2])]
-        if self.config.graph_features:
+        if self.config.graph_feature_dim:
             if extra is None:
                 raise ValueError("this SimGNN uses graph features: pass extra=graph_features(...) per pair")
             parts.append(extra)
-        return self.head(torch.cat(parts, dim=1)).squeeze(-1)
+        out = self.head(torch.cat(parts, dim=1)).squeeze(-1)
+        if self.config.bound_skip:
+            # The similarity of the alignment's upper bound (see ``graph_features``), as a logit.
+            s = extra[:, (5 if self.config.graph_features else 0) + 2].clamp(1e-4, 1 - 1e-4)
+            out = out + torch.log(s) - torch.log1p(-s)
+        return out
 
     @torch.no_grad()
     def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
         if not graphs:
             return np.zeros(0)
-        pairs = [encode_pair(g, goal, self.config) for g in graphs]
+        cfg = self.config
+        aligned = [align(g, goal) if cfg.correspondence_features else None for g in graphs]
+        pairs = [encode_pair(g, goal, cfg, alignment=al) for g, al in zip(graphs, aligned)]
         g1 = batch_graphs([p[0] for p in pairs], [g.adjacency for g in graphs])
         g2 = batch_graphs([p[1] for p in pairs], [goal.adjacency] * len(graphs))
-        extra = torch.from_numpy(np.stack([graph_features(g, goal) for g in graphs]))
+        extra = torch.from_numpy(np.stack([graph_features(g, goal, cfg, al) for g, al in zip(graphs, aligned)]))
         return torch.sigmoid(self(g1, g2, extra)).numpy().astype(float)
