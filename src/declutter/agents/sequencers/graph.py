@@ -145,9 +145,10 @@ class GraphSequencer(Sequencer):
         # matcher no longer knows) waits even if it is in the way, unless it lies on a goal:
         # moved early it can only go to a buffer, and it was moved from buffer to buffer.
         targets = {i for i in candidates if scene.match.get(i) is not None}
+        covering = {i: scene.covers_a_goal(i) for i in candidates}
         later = [
             scene.match.get(i) is None
-            and not scene.covers_a_goal(i)
+            and not covering[i]
             and (scene.may_be_target(i) or not (robot_neighbours(without[k]) & targets) - reach)
             for k, i in enumerate(candidates)
         ]
@@ -162,5 +163,5 @@ class GraphSequencer(Sequencer):
             range(len(candidates)),
             key=lambda k: (later[k], taken[k], -score[k], candidates[k] not in accessible, k),
         )
-        keep = [k for k in ranked if not taken[k] or scene.covers_a_goal(candidates[k])]
+        keep = [k for k in ranked if not taken[k] or covering[candidates[k]]]
         return [candidates[k] for k in (keep or ranked)]
