@@ -127,3 +127,20 @@ def test_a_capped_search_says_so_and_returns_an_upper_bound():
     capped = graph_edit_distance(*g1, *g2, max_nodes=2)
     assert exact.exact and exact.nodes > 2
     assert not capped.exact and capped.distance >= exact.distance
+
+
+def test_batched_local_search_moves_as_one():
+    from declutter.graphs.ged import upper_bounds
+
+    rng = np.random.default_rng(3)
+    pairs = []
+    for _ in range(30):
+        n1, n2 = (int(x) for x in rng.integers(1, 9, size=2))
+        a1 = np.triu(rng.random((n1, n1)) < 0.4, 1)
+        a2 = np.triu(rng.random((n2, n2)) < 0.4, 1)
+        pairs.append((rng.integers(0, 3, n1).tolist(), a1 | a1.T, rng.integers(0, 3, n2).tolist(), a2 | a2.T))
+    pairs += pairs[:10]  # repeated shapes share a batch
+    for (l1, a1, l2, a2), r in zip(pairs, upper_bounds(pairs)):
+        alone = graph_edit_distance(l1, a1, l2, a2, max_nodes=0)
+        assert (r.distance, r.mapping) == (alone.distance, alone.mapping)
+        assert r.distance >= graph_edit_distance(l1, a1, l2, a2).distance

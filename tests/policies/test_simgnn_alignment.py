@@ -52,3 +52,14 @@ def test_scorer_scores_interchangeable_removals_once(tmp_path):
     s = scorer.similarity(graphs, goal)
     assert s[0] == s[2] and s[1] == s[4]
     assert np.allclose(s, scorer.model.similarity(graphs, goal), atol=1e-6)
+
+
+def test_batched_alignment_equals_one_by_one():
+    from declutter.policies.simgnn.alignment import align_all
+
+    rng = np.random.default_rng(2)
+    goal = _random_graph(rng, 6, [1, 2, 3, 4])
+    graphs = [_random_graph(rng, 7, [NON_TARGET, 1, 2, 3]) for _ in range(6)] + [_random_graph(rng, 4, [1, 2])]
+    for one, many in zip((align(g, goal) for g in graphs), align_all(graphs, goal)):
+        assert (one.upper, one.lower) == (many.upper, many.lower)
+        assert np.array_equal(one.nodes1, many.nodes1) and np.array_equal(one.nodes2, many.nodes2)

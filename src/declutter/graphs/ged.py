@@ -206,16 +206,47 @@ def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
     return GEDResult(int(best), tuple(int(x) for x in best_map), nodes, exact)
 
 
+def upper_bounds(pairs) -> list[GEDResult]:
+    """The search's first upper bound for each ``(labels1, adjacency1, labels2, adjacency2)``:
+    equal labels mapped onto each other, then local search, no branching (``exact=False``;
+    the same as ``graph_edit_distance(..., max_nodes=0)``). Pairs of one shape share one
+    vectorised local search: a sequencing decision asks this of every removal of one scene."""
+    out: list = [None] * len(pairs)
+    groups: dict = {}
+    for k, (l1, adj1, l2, adj2) in enumerate(pairs):
+        l1, a1 = _as_arrays(l1, adj1)
+        l2, a2 = _as_arrays(l2, adj2)
+        flip = len(l1) > len(l2)
+        p = _Problem(l2, a2, l1, a1) if flip else _Problem(l1, a1, l2, a2)
+        if p.n1 == 0:
+            out[k] = graph_edit_distance(l1, a1, l2, a2, max_nodes=0)
+            continue
+        groups.setdefault((p.n1, p.n2), []).append((k, p, flip))
+    for members in groups.values():
+        probs = [p for _, p, _ in members]
+        start = np.stack([_label_mapping(p) for p in probs])
+        found = _local_search_batch(
+            np.stack([p.a1 for p in probs]),
+            np.stack([p.a2 for p in probs]),
+            np.stack([p.relabel for p in probs]),
+            start,
+        )
+        for (k, p, flip), m in zip(members, found):
+            mapping = m
+            if flip:
+                mapping = np.full(p.n2, -1, dtype=np.int64)
+                mapping[m] = np.arange(p.n1)
+            out[k] = GEDResult(p.cost(m), tuple(int(x) for x in mapping), 0, False)
+    return out
+
+
 def _local_search(p: _Problem, mapping: np.ndarray) -> np.ndarray:
     """Improve a complete mapping by swapping two images, or an image for an unused vertex,
     while that lowers the cost: a good upper bound early prunes most of the search.
 
-    Best improvement: every move (u, v) is scored at once and the best is made, until none
-    lowers the cost. With S[x, v] = sum_y a1[x, y] a2[v, m[y]] (kept edges of x were it mapped
-    to v), moving u from m[u] to v keeps S[u, v] - S[u, m[u]] more edges; a swap with the
-    vertex w that has v also changes w's term and keeps the edge (u, w) if there is one
-    (counted twice in the two differences). Against first improvement (one vertex's moves at a
-    time) it is 3x faster and finds the optimum on more of our scene pairs (55 against 45 %)."""
+    The moves of :func:`_local_search_batch` (which explains them) for one problem, written
+    for one: the batched form costs 1.6x more per call, and the search calls this often.
+    ``test_batched_local_search_moves_as_one`` keeps the two the same."""
     m = mapping.copy()
     a1, a2, rl = p.a1, p.a2, p.relabel
     rows = np.arange(p.n1)
@@ -238,6 +269,56 @@ def _local_search(p: _Problem, mapping: np.ndarray) -> np.ndarray:
         if inverse[v] >= 0:
             m[inverse[v]] = m[u]
         m[u] = v
+    return m
+
+
+def _local_search_batch(a1: np.ndarray, a2: np.ndarray, rl: np.ndarray, mappings: np.ndarray) -> np.ndarray:
+    """:func:`_local_search` of B problems of one shape at once: ``a1`` (B, n1, n1), ``a2``
+    (B, n2, n2), relabel costs ``rl`` (B, n1, n2), ``mappings`` (B, n1); each problem's moves
+    are exactly those it would make alone.
+
+    Best improvement: every move (u, v) is scored at once and the best is made, until none
+    lowers the cost. With S[x, v] = sum_y a1[x, y] a2[v, m[y]] (kept edges of x were it mapped
+    to v), moving u from m[u] to v keeps S[u, v] - S[u, m[u]] more edges; a swap with the
+    vertex w that has v also changes w's term and keeps the edge (u, w) if there is one
+    (counted twice in the two differences). Against first improvement (one vertex's moves at a
+    time) it is 3x faster and finds the optimum on more of our scene pairs (55 against 45 %)."""
+    m = mappings.copy()
+    n_b, n1 = m.shape
+    n2 = a2.shape[1]
+    b, b3 = np.arange(n_b)[:, None], np.arange(n_b)[:, None, None]
+    rows = np.arange(n1)[None, :]
+    for _ in range(n1 * n2):  # each move gains at least 1 of a cost below n1 * n2
+        inverse = np.full((n_b, n2), -1, dtype=np.int64)
+        inverse[b, m] = rows
+        s = a1 @ np.take_along_axis(a2, m[:, None, :], axis=2).transpose(0, 2, 1)  # (B, n1, n2)
+        own = np.take_along_axis(s, m[:, :, None], axis=2)[..., 0]
+        rl_own = np.take_along_axis(rl, m[:, :, None], axis=2)[..., 0]
+        has = (inverse >= 0)[:, None, :]
+        w = np.maximum(inverse, 0)  # the vertex that has each image (masked by ``has``)
+        mw = np.take_along_axis(m, w, axis=1)
+        swap_kept = (
+            s[b3, w[:, None, :], m[:, :, None]]
+            - np.take_along_axis(own, w, axis=1)[:, None, :]
+            + 2
+            * np.take_along_axis(a1, np.broadcast_to(w[:, None, :], (n_b, n1, n2)), axis=2)
+            * a2[b3, m[:, :, None], mw[:, None, :]]
+        )
+        swap_relabel = rl[b3, w[:, None, :], m[:, :, None]] - np.take_along_axis(rl_own, w, axis=1)[:, None, :]
+        kept = s - own[:, :, None] + np.where(has, swap_kept, 0.0)
+        relabel = rl - rl_own[:, :, None] + np.where(has, swap_relabel, 0.0)
+        gain = 2 * kept - relabel
+        gain[b, rows, m] = 0.0
+        flat = gain.reshape(n_b, -1)
+        best = flat.argmax(1)
+        moving = np.flatnonzero(flat[np.arange(n_b), best] >= 0.5)  # costs are integers
+        if not len(moving):
+            break
+        for k in moving:
+            u, v = divmod(int(best[k]), n2)
+            if inverse[k, v] >= 0:
+                m[k, inverse[k, v]] = m[k, u]
+            m[k, u] = v
     return m
 
 

@@ -91,15 +91,19 @@ class Instances:
         edge = np.zeros(label_map.shape, dtype=bool)
         for dr, dc in ((0, 1), (2, 1), (1, 0), (1, 2)):
             edge |= padded[dr : dr + label_map.shape[0], dc : dc + label_map.shape[1]] != inner
-        for lab in np.unique(label_map):
-            if lab < 0:
+        # Each instance's cells from one sort, in row-major order as np.nonzero of its mask
+        # would give them (so the same floats), instead of a full-grid pass per instance.
+        flat, width, on_edge = label_map.ravel(), label_map.shape[1], edge.ravel()
+        seen = np.flatnonzero(flat >= 0)
+        order = seen[np.argsort(flat[seen], kind="stable")]
+        labs, starts, counts = np.unique(flat[order], return_index=True, return_counts=True)
+        for lab, start, count in zip(labs.tolist(), starts.tolist(), counts.tolist()):
+            if count < min_pixels:
                 continue
-            mask = label_map == lab
-            if mask.sum() < min_pixels:
-                continue
-            r, c = np.nonzero(mask)
+            cells = order[start : start + count]
+            r, c = np.divmod(cells, width)
             centres.append(_cells_to_world(workspace, r.mean(), c.mean()))
-            br, bc = np.nonzero(mask & edge)
+            br, bc = np.divmod(cells[on_edge[cells]], width)
             boundary.append(np.stack(_cells_to_world(workspace, br, bc), axis=1))
             owner.append(np.full(len(br), len(ids)))
             ids.append(int(lab))

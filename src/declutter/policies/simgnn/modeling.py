@@ -15,7 +15,7 @@ from torch import nn
 
 from declutter.graphs.scene_graph import NON_TARGET, ROBOT, SceneGraph
 from declutter.policies.pretrained import Pretrained
-from declutter.policies.simgnn.alignment import Alignment, align
+from declutter.policies.simgnn.alignment import Alignment, align, align_all
 from declutter.policies.simgnn.configuration import SimGNNConfig
 
 
@@ -159,7 +159,7 @@ class SimGNN(Pretrained, nn.Module):
         if not graphs:
             return np.zeros(0)
         cfg = self.config
-        aligned = [align(g, goal) if cfg.correspondence_features else None for g in graphs]
+        aligned = align_all(graphs, goal) if cfg.correspondence_features else [None] * len(graphs)
         pairs = [encode_pair(g, goal, cfg, alignment=al) for g, al in zip(graphs, aligned)]
         g1 = batch_graphs([p[0] for p in pairs], [g.adjacency for g in graphs])
         g2 = batch_graphs([p[1] for p in pairs], [goal.adjacency] * len(graphs))
