@@ -55,7 +55,7 @@ def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator |
     for p in pairs:
         g1, g2 = p.graphs()
         al = None
-        if cfg.correspondence_features:
+        if cfg.alignment_features:
             al = aligned.get(id(p)) if aligned is not None else None
             if al is None:
                 al = align(g1, g2)

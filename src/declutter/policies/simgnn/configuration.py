@@ -19,18 +19,18 @@ class SimGNNConfig(JsonConfig):
     graph_features: bool = True  # to the head: vertex and edge counts of both graphs, shared labels
     # Per vertex: what a quick mapping (the exact solver's first upper bound) does to it; to
     # the head: that mapping's cost and a lower bound (policies/simgnn/alignment.py).
-    correspondence_features: bool = True
+    alignment_features: bool = True
     # The output is a correction to that mapping's similarity (its logit is added), so the
     # network starts from the bound and learns how far below it the exact distance lies.
     bound_skip: bool = True
 
     def __post_init__(self):
-        if self.bound_skip and not self.correspondence_features:
-            raise ValueError("bound_skip adds the alignment's bound: it needs correspondence_features")
+        if self.bound_skip and not self.alignment_features:
+            raise ValueError("bound_skip adds the alignment's bound: it needs alignment_features")
 
     @property
     def in_features(self) -> int:
-        extra = (3 if self.structure_features else 0) + (NODE_FEATURES if self.correspondence_features else 0)
+        extra = (3 if self.structure_features else 0) + (NODE_FEATURES if self.alignment_features else 0)
         return self.max_identities + 2 + extra  # + robot, + non-target
 
     @property
@@ -39,4 +39,4 @@ class SimGNNConfig(JsonConfig):
 
     @property
     def graph_feature_dim(self) -> int:
-        return (5 if self.graph_features else 0) + (PAIR_FEATURES if self.correspondence_features else 0)
+        return (5 if self.graph_features else 0) + (PAIR_FEATURES if self.alignment_features else 0)

@@ -28,7 +28,7 @@ def encode_pair(
 ) -> tuple[np.ndarray, np.ndarray]:
     """One-hot features (n1, F) and (n2, F) for a pair; slots shared by equal labels.
     ``alignment``: the pair's :func:`align`, if already computed."""
-    if cfg.correspondence_features and alignment is None:
+    if cfg.alignment_features and alignment is None:
         alignment = align(g1, g2)
     others = [x for x in list(g2.labels) + list(g1.labels) if x not in (ROBOT, NON_TARGET)]
     distinct = list(dict.fromkeys(others))
@@ -50,7 +50,7 @@ def encode_pair(
             x[:, k] = [lab in other_labels and lab != NON_TARGET for lab in g.labels]
             x[:, k + 1] = deg / 5.0
             x[:, k + 2] = deg == 0
-        if cfg.correspondence_features:
+        if cfg.alignment_features:
             x[:, k + cfg.structure_dim :] = aligned
         return x
 
@@ -62,14 +62,14 @@ def graph_features(
     g1: SceneGraph, g2: SceneGraph, cfg: SimGNNConfig | None = None, alignment: Alignment | None = None
 ) -> np.ndarray:
     """Sizes of the pair, which any edit distance starts from: vertices, edges, shared labels;
-    with ``correspondence_features``, the bounds of the pair's :func:`align`."""
+    with ``alignment_features``, the bounds of the pair's :func:`align`."""
     cfg = cfg or SimGNNConfig()
     parts = []
     if cfg.graph_features:
         shared = len(set(g1.labels) & set(g2.labels) - {NON_TARGET})
         e1, e2 = g1.adjacency.sum() / 2, g2.adjacency.sum() / 2
         parts += [len(g1) / 20, len(g2) / 20, e1 / 40, e2 / 40, shared / 20]
-    if cfg.correspondence_features:
+    if cfg.alignment_features:
         parts += (alignment or align(g1, g2)).pair_features(len(g1), len(g2)).tolist()
     return np.array(parts, dtype=np.float32)
 
@@ -159,7 +159,7 @@ class SimGNN(Pretrained, nn.Module):
         if not graphs:
             return np.zeros(0)
         cfg = self.config
-        aligned = align_all(graphs, goal) if cfg.correspondence_features else [None] * len(graphs)
+        aligned = align_all(graphs, goal) if cfg.alignment_features else [None] * len(graphs)
         pairs = [encode_pair(g, goal, cfg, alignment=al) for g, al in zip(graphs, aligned)]
         g1 = batch_graphs([p[0] for p in pairs], [g.adjacency for g in graphs])
         g2 = batch_graphs([p[1] for p in pairs], [goal.adjacency] * len(graphs))
