@@ -63,3 +63,12 @@ def test_batched_alignment_equals_one_by_one():
     for one, many in zip((align(g, goal) for g in graphs), align_all(graphs, goal)):
         assert (one.upper, one.lower) == (many.upper, many.lower)
         assert np.array_equal(one.nodes1, many.nodes1) and np.array_equal(one.nodes2, many.nodes2)
+
+
+def test_configs_saved_before_the_alignment_features_load_without_them():
+    from declutter.policies.simgnn import SimGNNConfig
+
+    old = {"max_identities": 24, "gcn_dims": [64, 64, 32], "tensor_neurons": 16, "bins": 16, "hidden": 32}
+    cfg = SimGNNConfig.from_dict(old)
+    assert not cfg.alignment_features and not cfg.bound_skip
+    assert SimGNNConfig.from_dict(SimGNNConfig().to_dict()) == SimGNNConfig()

@@ -24,6 +24,12 @@ class SimGNNConfig(JsonConfig):
     # network starts from the bound and learns how far below it the exact distance lies.
     bound_skip: bool = True
 
+    @classmethod
+    def from_dict(cls, d: dict):
+        # Configs saved before the alignment features existed (session 9's weights) lack the
+        # keys; their models were built without them.
+        return super().from_dict({"alignment_features": False, "bound_skip": False, **d})
+
     def __post_init__(self):
         if self.bound_skip and not self.alignment_features:
             raise ValueError("bound_skip adds the alignment's bound: it needs alignment_features")
