@@ -172,6 +172,7 @@ def train_sequencer(
         log_path.write_text("epoch,train_loss,test_mse,pick_agreement,seconds\n")
     loss_fn = torch.nn.BCEWithLogitsLoss()
     aligned: dict = {}  # each pair's alignment, computed in its first epoch
+    rank_term = {"difference": difference_loss, "logistic": ranking_loss}[tc.rank_loss]
     result: dict = {}
     last = tc.epochs if stop_after is None else min(tc.epochs, stop_after)
     for epoch in range(start, last):
@@ -191,8 +192,7 @@ def train_sequencer(
                 group = torch.tensor(
                     [hash((p.scene, p.state)) if p.removed is not None else -1 - i for i, p in enumerate(chunk)]
                 )
-                rank = {"difference": difference_loss, "logistic": ranking_loss}[tc.rank_loss]
-                loss = loss + tc.rank_weight * rank(logits, y, group)
+                loss = loss + tc.rank_weight * rank_term(logits, y, group)
             opt.zero_grad()
             loss.backward()
             opt.step()

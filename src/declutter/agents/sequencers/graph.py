@@ -36,23 +36,33 @@ def robot_neighbours(graph: SceneGraph) -> set[int]:
 class GraphScorer(ABC):
     name = "scorer"
 
+    def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
+        """Similarity of each graph to ``goal``. Taking out one of several interchangeable
+        objects (say isolated non-targets) leaves the same labelled graph: each distinct graph
+        is scored once, in order of first appearance."""
+        keys = [(tuple(map(str, g.labels)), g.adjacency.tobytes()) for g in graphs]
+        first = {k: n for n, k in reversed(list(enumerate(keys)))}
+        unique = sorted(set(first.values()))
+        scores = dict(zip(unique, self.score([graphs[n] for n in unique], goal)))
+        return np.array([scores[first[k]] for k in keys], dtype=float)
+
     @abstractmethod
-    def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray: ...
+    def score(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
+        """Similarity of each of ``graphs`` (all distinct) to ``goal``."""
 
 
 class ExactGEDScorer(GraphScorer):
     name = "exact-ged"
 
-    def similarity(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
-        out, seen = [], {}
-        for g in graphs:
-            # Taking out one of several interchangeable objects (say isolated non-targets)
-            # leaves the same labelled graph: solve it once.
-            key = (tuple(map(str, g.labels)), g.adjacency.tobytes())
-            if key not in seen:
-                seen[key] = graph_edit_distance(g.labels, g.adjacency, goal.labels, goal.adjacency).distance
-            out.append(ged_similarity(seen[key], len(g), len(goal)))
-        return np.array(out)
+    def score(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
+        return np.array(
+            [
+                ged_similarity(
+                    graph_edit_distance(g.labels, g.adjacency, goal.labels, goal.adjacency).distance, len(g), len(goal)
+                )
+                for g in graphs
+            ]
+        )
 
 
 @dataclass

@@ -45,4 +45,14 @@ class SimGNNConfig(JsonConfig):
 
     @property
     def graph_feature_dim(self) -> int:
-        return (5 if self.graph_features else 0) + (PAIR_FEATURES if self.alignment_features else 0)
+        return self._size_features + (PAIR_FEATURES if self.alignment_features else 0)
+
+    @property
+    def _size_features(self) -> int:
+        return 5 if self.graph_features else 0
+
+    @property
+    def bound_similarity_column(self) -> int:
+        """Where the upper bound's similarity lies among the graph features (``graph_features``
+        puts the sizes first, then ``Alignment.pair_features``)."""
+        return self._size_features + 2

@@ -149,8 +149,8 @@ class SimGNN(Pretrained, nn.Module):
             parts.append(extra)
         out = self.head(torch.cat(parts, dim=1)).squeeze(-1)
         if self.config.bound_skip:
-            # The similarity of the alignment's upper bound (see ``graph_features``), as a logit.
-            s = extra[:, (5 if self.config.graph_features else 0) + 2].clamp(1e-4, 1 - 1e-4)
+            # The similarity of the alignment's upper bound, as a logit.
+            s = extra[:, self.config.bound_similarity_column].clamp(1e-4, 1 - 1e-4)
             out = out + torch.log(s) - torch.log1p(-s)
         return out
 
