@@ -62,6 +62,21 @@ def test_lifted_pieces_are_found_and_the_hand_hides_what_it_hides():
     assert masks.lifted_with(_obs(), 1, scene.current == 1, np.ones((N, N), bool), 0.5) == []
 
 
+def test_a_mostly_hidden_piece_is_judged_on_what_shows_when_all_of_it_is_gone():
+    """A long shaft cut off the grasped handle shows a sixth of itself past the hand."""
+    scene = _scene()
+    scene.current[100:110, 100:200] = 2  # 1 000 cells
+    masks = SequencerInstanceMasks(SimpleNamespace(last_scene=scene, uses_ground_truth=False))
+    seen = np.ones((N, N), bool)
+    seen[100:110, 100:185] = False  # 150 cells of 2 show
+    gone = (scene.current == 1) | (scene.current == 2)
+    assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == [2]
+    gone[100:110, 185:193] = False  # a half of what shows still stands: cannot tell
+    assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == []
+    seen[100:110, 185:193] = False  # all gone, but 70 cells are too few to judge
+    assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == []
+
+
 def test_an_unpaired_piece_that_lifted_a_paired_one_goes_to_that_goal(monkeypatch):
     scene = _scene()
     placer = _placer(scene)

@@ -46,6 +46,26 @@ def test_a_goal_is_unfilled_when_nothing_is_paired_with_it_or_covers_it():
     assert unfilled_goals(current, goal, {5: 0, 6: 2, 7: 1}) == []
 
 
+def test_a_paired_goal_with_room_for_an_unpaired_object_is_unfilled():
+    """Two goal objects merged into one goal instance: one is paired, the other left over."""
+    from declutter.graphs.perceived import unfilled_goals
+
+    goal = np.full((256, 256), -1, np.int32)
+    goal[10:40, 10:70] = 0  # 1 800 cells: the brick and the padlock beside it
+    current = np.full((256, 256), -1, np.int32)
+    current[100:130, 100:130] = 5  # the brick, 900 cells, paired
+    current[200:225, 200:230] = 6  # the padlock, 750 cells, unpaired
+    assert unfilled_goals(current, goal, {5: 0, 6: None}) == [0]
+    assert unfilled_goals(current, goal, {5: 0, 6: 0}) == []  # both paired: no room left
+    current[150:190, 200:240] = 6  # 1 600 cells: too large for the 900 left
+    assert unfilled_goals(current, goal, {5: 0, 6: None}) == []
+    goal[10:40, 10:55] = 0  # 1 350 cells: 450 left, within what one object's views differ by
+    goal[10:40, 55:70] = -1
+    current[current == 6] = -1
+    current[200:225, 200:212] = 6
+    assert unfilled_goals(current, goal, {5: 0, 6: None}) == []
+
+
 def test_an_unpaired_object_may_be_a_target_while_a_goal_is_unfilled_and_it_is_not_the_end():
     from declutter.graphs.perceived import PerceivedScene
 

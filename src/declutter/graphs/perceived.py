@@ -25,6 +25,13 @@ FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
+# A paired goal instance this much larger than what is paired with it, with room for MERGED_ROOM_FIT
+# of an unpaired object, may be two goal objects the segmenter merged: it is unfilled too. A padlock
+# whose goal merged with the foam brick's was left unpaired and binned (rot episode 24). On the
+# learned segmenter's first views of 100 rot and 100 rot-sel episodes, one-object goal instances
+# had at most 454 cells of room (a soup can seen from two places); merged ones, 614-1 261.
+MERGED_ROOM_CELLS = 500  # 20 cm²
+MERGED_ROOM_FIT = 0.6
 SPILL_CELLS = FRAGMENT_CELLS  # a placed instance spilling this far beyond its goal holds a neighbour
 SPILL_MARGIN = 3  # cells around a goal footprint that still count as on it
 # A goal whose object was picked up SETTLE_VISITS times from within SETTLE_RADIUS of it (and
@@ -184,12 +191,22 @@ def near_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, radi
 
 def unfilled_goals(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None]) -> list[int]:
     """Goal instances paired with no current object and mostly bare now (a piece the segmenter
-    split off a goal object is covered by that object once it is placed)."""
+    split off a goal object is covered by that object once it is placed), and paired ones with
+    room left for an unpaired object (see ``MERGED_ROOM_CELLS``)."""
     paired = set(match.values())
+    area = np.bincount(current[current >= 0].ravel(), minlength=max(match, default=-1) + 1)
+    left = [int(area[i]) for i, g in match.items() if g is None and 0 <= i < len(area)]
     out = []
     for g in np.unique(goal):
+        if g < 0:
+            continue
         cells = goal == g
-        if g >= 0 and int(g) not in paired and (cells & (current >= 0)).sum() < UNFILLED_COVER * cells.sum():
+        if int(g) not in paired:
+            if (cells & (current >= 0)).sum() < UNFILLED_COVER * cells.sum():
+                out.append(int(g))
+            continue
+        room = int(cells.sum()) - sum(int(area[i]) for i, h in match.items() if h == g and 0 <= i < len(area))
+        if room >= MERGED_ROOM_CELLS and any(room >= MERGED_ROOM_FIT * a for a in left):
             out.append(int(g))
     return out
 

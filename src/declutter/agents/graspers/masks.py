@@ -21,6 +21,10 @@ from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, p
 MOVED_GRID_INSET = 0.12
 MOVED_GRID_STEP = 0.02  # m: ... and moves in whole steps, so one object keeps one grid
 STRAY_BASE = 10_000  # a graph sequencer names stray k (``Segmenter.last_strays``) STRAY_BASE + k
+# An instance mostly hidden after a grasp is judged lifted on what shows, if at least this much
+# shows and this share of it was emptied.
+HIDDEN_JUDGE_CELLS = 100  # 4 cm²
+HIDDEN_GONE_SHARE = 0.8
 
 
 @dataclass
@@ -176,9 +180,16 @@ class SequencerInstanceMasks(MaskSource):
             visible = int((cells & seen).sum())
             # A placed one counts too: the segmenter cut a tennis ball 3 cm off its goal in two,
             # the piece off the goal went unpaired, and binning it binned the ball (rot-swap-sel).
-            if i < 0 or i == obj or visible < share * share * cells.sum():
-                continue  # mostly hidden (by the hand or the arm): cannot tell
-            if (gone & cells & seen).sum() >= share * visible:
+            if i < 0 or i == obj:
+                continue
+            emptied = int((gone & cells & seen).sum())
+            if visible >= share * share * cells.sum():
+                if emptied >= share * visible:
+                    out.append(int(i))
+            elif visible >= HIDDEN_JUDGE_CELLS and emptied >= HIDDEN_GONE_SHARE * visible:
+                # Mostly hidden by the hand and what it holds, but what shows is all gone: the
+                # screwdriver's shaft, cut off the handle that was grasped, showed 173 of its 781
+                # cells, every one emptied, and the screwdriver went to the bin (rot episode 9).
                 out.append(int(i))
         return out
 
