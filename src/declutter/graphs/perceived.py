@@ -25,6 +25,11 @@ FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
+# Goal instances smaller than this are pieces of a neighbour (see ``absorb_goal_fragments``). On
+# the learned segmenter's goal images of 100 rot and 100 rot-sel episodes, instances that held
+# 30 % of an object had 411 cells or more; the rest, 44-164.
+GOAL_FRAGMENT_CELLS = 250  # 10 cm²
+FRAGMENT_RING_PX = 3  # camera pixels around a piece where its neighbours are looked for
 # A paired goal instance this much larger than what is paired with it, with room for MERGED_ROOM_FIT
 # of an unpaired object, may be two goal objects the segmenter merged: it is unfilled too. A padlock
 # whose goal merged with the foam brick's was left unpaired and binned (rot episode 24). On the
@@ -124,16 +129,18 @@ def perceive(
         raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
     seg = segmenter.segment_current(obs)
     goal_seg = segmenter.segment_goal(obs)
+    key = (hash(goal_seg.tobytes()), hash(obs.goal_depth.tobytes()))
+    if cache is not None and cache.get("key") == key:
+        goal_seg, goal = cache["goal_seg"], cache["goal"]
+    else:
+        goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
+        if segmenter.may_merge_objects:
+            goal_seg, goal = absorb_goal_fragments(goal_seg, goal)
+        if cache is not None:
+            cache.update(key=key, goal_seg=goal_seg, goal=goal)
     view = top_down(obs.rgb, obs.depth, seg, obs.intrinsics, obs.extrinsics, ws)
     match = matcher.match(obs, seg, goal_seg, current_view=view)
     current = view.labels
-    key = (hash(goal_seg.tobytes()), hash(obs.goal_depth.tobytes()))
-    if cache is not None and cache.get("key") == key:
-        goal = cache["goal"]
-    else:
-        goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
-        if cache is not None:
-            cache.update(key=key, goal=goal)
     done = placed(current, goal, match, ws, settled)
     # With the simulator's masks a spill is no merged neighbour, and a new id would be no body.
     current, spilled = split_spills(current, goal, match, done) if segmenter.may_merge_objects else (current, match)
@@ -154,6 +161,29 @@ def perceive(
             unfilled = unfilled_goals(current, goal, match)
     matcher.observe_pairing(current, match)
     return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame)
+
+
+def absorb_goal_fragments(image_labels: np.ndarray, grid_labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The goal segmentation (camera pixels, heightmap grid) with every instance smaller than
+    ``GOAL_FRAGMENT_CELLS`` on the grid joined to the instance it touches most in the image,
+    or dropped if it touches none. No goal object is that small, and a piece cut off one is
+    a goal no object fills: a padlock was paired with a 78-cell piece of the screwdriver's goal
+    and put there, the screwdriver then on the padlock's goal (rot episode 43)."""
+    ids, counts = np.unique(grid_labels[grid_labels >= 0], return_counts=True)
+    small = [int(i) for i, n in zip(ids, counts) if n < GOAL_FRAGMENT_CELLS]
+    small += [int(i) for i in np.unique(image_labels[image_labels >= 0]) if i not in ids]  # off the grid
+    if not small:
+        return image_labels, grid_labels
+    image_labels, grid_labels = image_labels.copy(), grid_labels.copy()
+    for f in small:
+        piece = image_labels == f
+        ring = ndimage.binary_dilation(piece, iterations=FRAGMENT_RING_PX) & ~piece
+        near = image_labels[ring]
+        near = near[(near >= 0) & ~np.isin(near, small)]
+        to = int(np.bincount(near).argmax()) if len(near) else -1
+        image_labels[piece] = to
+        grid_labels[grid_labels == f] = to
+    return image_labels, grid_labels
 
 
 def placed(
