@@ -165,13 +165,13 @@ def perceive(
 
 def absorb_goal_fragments(image_labels: np.ndarray, grid_labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The goal segmentation (camera pixels, heightmap grid) with every instance smaller than
-    ``GOAL_FRAGMENT_CELLS`` on the grid joined to the instance it touches most in the image,
-    or dropped if it touches none. No goal object is that small, and a piece cut off one is
-    a goal no object fills: a padlock was paired with a 78-cell piece of the screwdriver's goal
-    and put there, the screwdriver then on the padlock's goal (rot episode 43)."""
+    ``GOAL_FRAGMENT_CELLS`` on the grid that touches another in the image joined to the one it
+    touches most: a piece cut off a goal object is a goal no object fills. A padlock was paired
+    with a 78-cell piece of the screwdriver's goal and put there, the screwdriver then on the
+    padlock's goal (rot episode 43). A small instance touching nothing is left alone: it may
+    be a small object."""
     ids, counts = np.unique(grid_labels[grid_labels >= 0], return_counts=True)
     small = [int(i) for i, n in zip(ids, counts) if n < GOAL_FRAGMENT_CELLS]
-    small += [int(i) for i in np.unique(image_labels[image_labels >= 0]) if i not in ids]  # off the grid
     if not small:
         return image_labels, grid_labels
     image_labels, grid_labels = image_labels.copy(), grid_labels.copy()
@@ -180,9 +180,10 @@ def absorb_goal_fragments(image_labels: np.ndarray, grid_labels: np.ndarray) -> 
         ring = ndimage.binary_dilation(piece, iterations=FRAGMENT_RING_PX) & ~piece
         near = image_labels[ring]
         near = near[(near >= 0) & ~np.isin(near, small)]
-        to = int(np.bincount(near).argmax()) if len(near) else -1
-        image_labels[piece] = to
-        grid_labels[grid_labels == f] = to
+        if len(near):
+            to = int(np.bincount(near).argmax())
+            image_labels[piece] = to
+            grid_labels[grid_labels == f] = to
     return image_labels, grid_labels
 
 
