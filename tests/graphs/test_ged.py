@@ -144,3 +144,16 @@ def test_batched_local_search_moves_as_one():
         alone = graph_edit_distance(l1, a1, l2, a2, max_nodes=0)
         assert (r.distance, r.mapping) == (alone.distance, alone.mapping)
         assert r.distance >= graph_edit_distance(l1, a1, l2, a2).distance
+
+
+def test_the_row_minimum_pre_prune_changes_no_search(monkeypatch):
+    """Children the cheap bound prunes are the ones the assignment bound would prune: the
+    search expands the same nodes and returns the same mapping with it and without it."""
+    from declutter.graphs import ged
+
+    rng = np.random.default_rng(11)
+    pairs = [(_random(rng, 9, 0.3), _random(rng, 12, 0.25)) for _ in range(6)]
+    with_prune = [graph_edit_distance(*g1, *g2) for g1, g2 in pairs]
+    children = ged._Problem.children
+    monkeypatch.setattr(ged._Problem, "children", lambda self, *a: children(self, *a[:6]))
+    assert [graph_edit_distance(*g1, *g2) for g1, g2 in pairs] == with_prune

@@ -42,8 +42,11 @@ def test_a_goal_is_unfilled_when_nothing_is_paired_with_it_or_covers_it():
     current[10:30, 10:30] = 5
     current[98:112, 98:122] = 6
     current[200:220, 200:220] = 7  # a left-over object elsewhere
-    assert unfilled_goals(current, goal, {5: 0, 6: None, 7: None}) == [1]
+    assert unfilled_goals(current, goal, {5: 0, 6: 3, 7: None}) == [1]  # 6 is paired elsewhere
+    assert unfilled_goals(current, goal, {5: 0, 6: None, 7: None}, pieces={6}) == [1]  # 6 is a piece
     assert unfilled_goals(current, goal, {5: 0, 6: 2, 7: 1}) == []
+    # Unpaired, 6 may be goal 2's object, unrecognised (a soup can knocked over onto its goal).
+    assert unfilled_goals(current, goal, {5: 0, 6: None, 7: None}) == [1, 2]
 
 
 def test_a_paired_goal_with_room_for_an_unpaired_object_is_unfilled():

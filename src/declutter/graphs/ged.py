@@ -76,7 +76,7 @@ class _Problem:
         kept = (self.a1[None] * self.a2[mappings[:, :, None], mappings[:, None, :]]).sum((1, 2)) // 2
         return vertex + self.e1 + self.e2 - 2 * kept
 
-    def children(self, u, mapped, images, rest, free, first):
+    def children(self, u, mapped, images, rest, free, first, budget=None):
         """Every child of a batch of nodes at one depth: node ``b`` has mapped ``mapped`` (the
         same vertices for all) onto ``images[b]`` and leaves ``free[b]`` unused; its children
         give ``u`` the image ``free[b, j]`` for every ``j`` with ``first[b, j]``.
@@ -87,6 +87,10 @@ class _Problem:
         mapped vertices are counted exactly, edges among the remaining ones by half their
         degree difference; unused vertices left over are inserted with their edges. All its
         terms are halves of integers, so batching changes no value.
+
+        ``budget[b]``: what a completion of node ``b`` must cost less than to improve on the best
+        known. Children whose row-minimum bound (at most the assignment's) already spends it are
+        left out before their assignment is solved: the search would prune them anyway.
         """
         a1, a2 = self.a1, self.a2
         s = free.shape[1]
@@ -117,6 +121,13 @@ class _Problem:
             + np.abs(d_rest[None, :, None] - d_free[:, None, :])
         )
         reduced = sub - ins[:, None, :]
+        if budget is not None:
+            weak = total_ins + reduced.min(2).sum(1)
+            alive = np.nonzero(np.ceil(step + weak - 1e-9) < budget[node])[0]
+            node, j, step, total_ins, reduced = node[alive], j[alive], step[alive], total_ins[alive], reduced[alive]
+            cols = cols[alive]
+            if not len(node):
+                return node, free[node, j], step, total_ins, np.zeros((0, r), dtype=np.int64)
         # r <= s - 1, so every row is assigned and the rows come back in order.
         picked = np.stack([linear_sum_assignment(m)[1] for m in reduced])  # (c, r)
         n_idx = np.arange(len(node))[:, None]
@@ -179,8 +190,9 @@ def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
         tw = p.twin[free]
         first = ~((tw[:, :, None] == tw[:, None, :]) & np.tri(p.n2 - depth, k=-1, dtype=bool)).any(2)
         rest = order[depth + 1 :]
-        node, image, step, h, assign = p.children(u, order[:depth], images, rest, free, first)
-        g_child = np.array([e[2] for e in batch])[node] + step
+        g_batch = np.array([e[2] for e in batch])
+        node, image, step, h, assign = p.children(u, order[:depth], images, rest, free, first, best - g_batch)
+        g_child = g_batch[node] + step
         keep = np.nonzero(np.ceil(g_child + h - 1e-9) < best)[0]
         if not len(keep):
             continue

@@ -150,7 +150,7 @@ def perceive(
         spilled = matcher.pair_new_instances(spilled, new, done)
     match = spilled
     pieces = fragments(current, match)
-    unfilled = unfilled_goals(current, goal, match)
+    unfilled = unfilled_goals(current, goal, match, pieces)
     endgame = all(i in done for i, g in match.items() if g is not None)
     if endgame:
         extra = matcher.pair_leftovers([i for i, g in match.items() if g is None and i not in pieces], unfilled)
@@ -158,7 +158,7 @@ def perceive(
             match = {**match, **extra}
             done = placed(current, goal, match, ws, settled)
             pieces = fragments(current, match)
-            unfilled = unfilled_goals(current, goal, match)
+            unfilled = unfilled_goals(current, goal, match, pieces)
     matcher.observe_pairing(current, match)
     return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame)
 
@@ -220,20 +220,26 @@ def near_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, radi
     return centre_distance_m(np.argwhere(footprint), np.argwhere(goal), ws) <= radius
 
 
-def unfilled_goals(current: np.ndarray, goal: np.ndarray, match: dict[int, int | None]) -> list[int]:
-    """Goal instances paired with no current object and mostly bare now (a piece the segmenter
-    split off a goal object is covered by that object once it is placed), and paired ones with
-    room left for an unpaired object (see ``MERGED_ROOM_CELLS``)."""
+def unfilled_goals(
+    current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], pieces: set[int] | frozenset = frozenset()
+) -> list[int]:
+    """Goal instances paired with no current object and not mostly covered by paired objects
+    or their ``pieces`` (a piece the segmenter split off a goal object is covered by that
+    object once it is placed), and paired ones with room left for an unpaired object (see
+    ``MERGED_ROOM_CELLS``). An unpaired object covering a goal nothing pairs with may be that
+    goal's object, unrecognised: a soup can knocked over onto its own goal covered it, no goal
+    was unfilled, and the can went to the bin (rot episode 63)."""
     paired = set(match.values())
     area = np.bincount(current[current >= 0].ravel(), minlength=max(match, default=-1) + 1)
     left = [int(area[i]) for i, g in match.items() if g is None and 0 <= i < len(area)]
+    covering = np.isin(current, [i for i, g in match.items() if g is not None or i in pieces])
     out = []
     for g in np.unique(goal):
         if g < 0:
             continue
         cells = goal == g
         if int(g) not in paired:
-            if (cells & (current >= 0)).sum() < UNFILLED_COVER * cells.sum():
+            if (cells & covering).sum() < UNFILLED_COVER * cells.sum():
                 out.append(int(g))
             continue
         room = int(cells.sum()) - sum(int(area[i]) for i, h in match.items() if h == g and 0 <= i < len(area))
