@@ -119,21 +119,25 @@ def test_an_object_near_a_settled_goal_counts_as_placed():
     assert placed(current, goal, {0: 3}, WS, settled=frozenset({3})) == set()
 
 
-def test_goal_fragments_join_the_instance_they_touch_and_small_objects_stay():
-    from declutter.graphs.perceived import absorb_goal_fragments
+def test_goal_fragments_join_the_instance_they_touch_or_go_and_small_objects_stay():
+    from declutter.graphs.perceived import absorb_goal_fragments, goal_fragments
 
     image = np.full((60, 80), -1, np.int32)
     image[10:30, 10:30] = 0
     image[10:30, 30:34] = 1  # a sliver cut off 0
-    image[50:55, 70:75] = 2  # a small object on its own
+    image[50:55, 70:75] = 2  # small, on its own
     grid = np.full((256, 256), -1, np.int32)
     grid[0:30, 0:30] = 0  # 900 cells
-    grid[0:30, 30:33] = 1  # 90 cells: a piece
-    grid[100:105, 100:105] = 2
-    new_image, new_grid = absorb_goal_fragments(image, grid)
-    assert set(np.unique(new_image)) == {-1, 0, 2} and (new_image[10:30, 30:34] == 0).all()
-    assert (new_grid[0:30, 0:33] == 0).all() and (new_grid[100:105, 100:105] == 2).all()
+    grid[0:30, 30:31] = 1  # 30 cells
+    grid[100:110, 100:110] = 2  # 100 cells
+    current = np.full((256, 256), -1, np.int32)
+    current[50:80, 50:80] = 7  # 900 cells: goal object 0
+    assert goal_fragments(grid, current) == [1, 2]  # nothing the current scene shows is their size
+    current[200:208, 200:208] = 8  # 64 cells: a small object, goal 2's size
+    assert goal_fragments(grid, current) == [1]
+    new_image, new_grid = absorb_goal_fragments(image, grid, [1, 2])
+    assert set(np.unique(new_image)) == {-1, 0} and (new_image[10:30, 30:34] == 0).all()
+    assert (new_grid[0:30, 0:31] == 0).all() and (new_grid[100:110, 100:110] == -1).all()
     assert (image[10:30, 30:34] == 1).all()  # the inputs are left as they were
-    whole_image, whole_grid = np.where(image == 1, 0, image), np.where(grid == 1, 0, grid)
-    same_image, same_grid = absorb_goal_fragments(whole_image, whole_grid)
-    assert (same_grid == whole_grid).all() and (same_image == whole_image).all()
+    same_image, same_grid = absorb_goal_fragments(image, grid, [])
+    assert same_image is image and same_grid is grid

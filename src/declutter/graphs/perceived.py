@@ -25,9 +25,10 @@ FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
-# Goal instances smaller than this are pieces of a neighbour (see ``absorb_goal_fragments``). On
-# the learned segmenter's goal images of 100 rot and 100 rot-sel episodes, instances that held
-# 30 % of an object had 411 cells or more; the rest, 44-164.
+# Goal instances smaller than this are pieces of a goal object unless the current scene shows an
+# object their size (see ``goal_fragments``). On the learned segmenter's goal images of 100 rot
+# and 100 rot-sel episodes, instances that held 30 % of an object had 411 cells or more; the
+# rest, 44-164.
 GOAL_FRAGMENT_CELLS = 250  # 10 cm²
 FRAGMENT_RING_PX = 3  # camera pixels around a piece where its neighbours are looked for
 # A paired goal instance this much larger than what is paired with it, with room for MERGED_ROOM_FIT
@@ -131,14 +132,15 @@ def perceive(
     goal_seg = segmenter.segment_goal(obs)
     key = (hash(goal_seg.tobytes()), hash(obs.goal_depth.tobytes()))
     if cache is not None and cache.get("key") == key:
-        goal_seg, goal = cache["goal_seg"], cache["goal"]
+        goal = cache["goal"]
     else:
         goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
-        if segmenter.may_merge_objects:
-            goal_seg, goal = absorb_goal_fragments(goal_seg, goal)
         if cache is not None:
-            cache.update(key=key, goal_seg=goal_seg, goal=goal)
+            cache.clear()
+            cache.update(key=key, goal=goal)
     view = top_down(obs.rgb, obs.depth, seg, obs.intrinsics, obs.extrinsics, ws)
+    if segmenter.may_merge_objects:
+        goal_seg, goal = _goal_without_fragments(goal_seg, goal, view.labels, cache)
     match = matcher.match(obs, seg, goal_seg, current_view=view)
     current = view.labels
     done = placed(current, goal, match, ws, settled)
@@ -163,28 +165,51 @@ def perceive(
     return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame)
 
 
-def absorb_goal_fragments(image_labels: np.ndarray, grid_labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The goal segmentation (camera pixels, heightmap grid) with every instance smaller than
-    ``GOAL_FRAGMENT_CELLS`` on the grid that touches another in the image joined to the one it
-    touches most: a piece cut off a goal object is a goal no object fills. A padlock was paired
-    with a 78-cell piece of the screwdriver's goal and put there, the screwdriver then on the
-    padlock's goal (rot episode 43). A small instance touching nothing is left alone: it may
-    be a small object."""
+def goal_fragments(grid_labels: np.ndarray, current: np.ndarray) -> list[int]:
+    """Goal instances smaller than ``GOAL_FRAGMENT_CELLS`` on the grid with no current instance
+    of their size (half to twice their area): every goal object is in the current scene, so
+    such a goal instance is a piece cut off a goal object. A small object stays a goal while
+    the current scene shows something its size."""
     ids, counts = np.unique(grid_labels[grid_labels >= 0], return_counts=True)
-    small = [int(i) for i, n in zip(ids, counts) if n < GOAL_FRAGMENT_CELLS]
-    if not small:
+    sizes = np.bincount(current[current >= 0].ravel())
+    sizes = sizes[sizes > 0]
+    return [
+        int(i)
+        for i, n in zip(ids, counts)
+        if n < GOAL_FRAGMENT_CELLS and not ((sizes >= n / 2) & (sizes <= 2 * n)).any()
+    ]
+
+
+def absorb_goal_fragments(
+    image_labels: np.ndarray, grid_labels: np.ndarray, fragments: list[int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The goal segmentation (camera pixels, heightmap grid) with each of ``fragments`` joined
+    to the goal instance it touches most in the image, or dropped if it touches none: a piece
+    cut off a goal object is a goal no object fills. A padlock was paired with a 78-cell piece
+    of the screwdriver's goal and set there, and the screwdriver then went onto the padlock's
+    goal (rot episode 43)."""
+    if not fragments:
         return image_labels, grid_labels
     image_labels, grid_labels = image_labels.copy(), grid_labels.copy()
-    for f in small:
+    for f in fragments:
         piece = image_labels == f
         ring = ndimage.binary_dilation(piece, iterations=FRAGMENT_RING_PX) & ~piece
         near = image_labels[ring]
-        near = near[(near >= 0) & ~np.isin(near, small)]
-        if len(near):
-            to = int(np.bincount(near).argmax())
-            image_labels[piece] = to
-            grid_labels[grid_labels == f] = to
+        near = near[(near >= 0) & ~np.isin(near, fragments)]
+        to = int(np.bincount(near).argmax()) if len(near) else -1
+        image_labels[piece] = to
+        grid_labels[grid_labels == f] = to
     return image_labels, grid_labels
+
+
+def _goal_without_fragments(goal_seg, goal, current, cache) -> tuple[np.ndarray, np.ndarray]:
+    """``absorb_goal_fragments`` of this frame's fragments, kept in ``cache`` per fragment set."""
+    found = tuple(goal_fragments(goal, current))
+    if cache is None:
+        return absorb_goal_fragments(goal_seg, goal, list(found))
+    if ("fragments", found) not in cache:
+        cache[("fragments", found)] = absorb_goal_fragments(goal_seg, goal, list(found))
+    return cache[("fragments", found)]
 
 
 def placed(
