@@ -124,7 +124,8 @@ def perceive(
     settled: frozenset[int] = frozenset(),
 ) -> PerceivedScene:
     """``cache`` (a dict the caller keeps for the episode) saves re-projecting the goal image,
-    which never changes, at every decision. ``settled``: goal ids whose object counts as
+    which never changes, and re-joining its pieces (per set of pieces, see ``goal_fragments``)
+    at every decision. ``settled``: goal ids whose object counts as
     placed when near them (``SETTLE_RADIUS``)."""
     if obs.rgb is None or obs.depth is None:
         raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
@@ -254,20 +255,23 @@ def unfilled_goals(
     ``MERGED_ROOM_CELLS``). An unpaired object covering a goal nothing pairs with may be that
     goal's object, unrecognised: a soup can knocked over onto its own goal covered it, no goal
     was unfilled, and the can went to the bin (rot episode 63)."""
-    paired = set(match.values())
     area = np.bincount(current[current >= 0].ravel(), minlength=max(match, default=-1) + 1)
-    left = [int(area[i]) for i, g in match.items() if g is None and 0 <= i < len(area)]
+    left = [int(area[i]) for i, g in match.items() if g is None]
+    held: dict[int, int] = {}  # goal id -> cells of the current objects paired with it
+    for i, g in match.items():
+        if g is not None:
+            held[g] = held.get(g, 0) + int(area[i])
     covering = np.isin(current, [i for i, g in match.items() if g is not None or i in pieces])
     out = []
     for g in np.unique(goal):
         if g < 0:
             continue
         cells = goal == g
-        if int(g) not in paired:
+        if int(g) not in held:
             if (cells & covering).sum() < UNFILLED_COVER * cells.sum():
                 out.append(int(g))
             continue
-        room = int(cells.sum()) - sum(int(area[i]) for i, h in match.items() if h == g and 0 <= i < len(area))
+        room = int(cells.sum()) - held[int(g)]
         if room >= MERGED_ROOM_CELLS and any(room >= MERGED_ROOM_FIT * a for a in left):
             out.append(int(g))
     return out
