@@ -230,7 +230,7 @@ def test_an_unmoved_object_keeps_its_last_pairing_to_a_goal_or_to_none():
 
     matcher = LearnedMatcher.__new__(LearnedMatcher)
     matcher.cfg = MatcherConfig(still_iou=0.5, still_bonus=0.5)
-    matcher._goal = ("goal", None, None)
+    matcher._goal, matcher.last, matcher._inherited = ("goal", None, None), {}, {}
     before = np.full((32, 32), -1, np.int32)
     before[2:10, 2:10], before[20:28, 20:28], before[2:6, 20:30] = 0, 1, 2
     matcher.observe_pairing(before, {0: 7, 1: None, 2: 8})

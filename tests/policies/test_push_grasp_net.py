@@ -251,4 +251,10 @@ def test_an_unreachable_grasp_is_remembered_even_over_an_object_too_low_to_stand
     assert not memory.update(flat, holding=False, unreachable=True)
     assert memory.excluded(7)[1, 3, 45, 45] and memory.failed
     memory.grasped(7, grasp, flat)
-    assert memory.update(flat, holding=False)  # reached, and gone: it held
+    assert not memory.update(flat, holding=False)  # reached, but nothing stood there: a miss, not a hold
+    assert len(memory.failed) == 2
+    standing = flat.copy()
+    standing[85:95, 85:95] = 0.05
+    memory.grasped(7, grasp, standing)
+    assert memory.update(flat, holding=False)  # something stood there and left with the hand: it held
+    assert not memory.failed

@@ -12,7 +12,7 @@ screwdriver); the shapes, compared directly, do not.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,7 @@ from declutter.perception.base import Matcher
 from declutter.perception.matching.crops import TopDownScene, object_crop, top_down
 from declutter.perception.matching.modeling import MatchNet
 from declutter.perception.matching.rotation import estimate_rotation
+from declutter.perception.matching.tracking import TrackingConfig, inherited_pairings, overlaps
 
 MATCHNET_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "matchnet"
 
@@ -48,6 +49,9 @@ class MatcherConfig:
     # much more (see ``LearnedMatcher.observe_pairing``).
     still_iou: float = 0.5
     still_bonus: float = 0.5
+    # An object whose look changed (knocked over) keeps its pairing through its successor
+    # instance (``tracking.inherited_pairings``); None pairs from the look alone.
+    tracking: TrackingConfig | None = field(default_factory=TrackingConfig)
 
 
 class LearnedMatcher(Matcher):
@@ -59,39 +63,50 @@ class LearnedMatcher(Matcher):
         self.model.eval()
         self._goal: tuple = (None, None, None)
         self.last: dict = {}
-        self._previous: tuple | None = None  # (goal key, top-down labels, pairing) of the last frame
+        # (goal key, top-down labels, pairing, {paired instance: how much it looked like its goal}) of the last frame
+        self._previous: tuple | None = None
+        self._inherited: dict[tuple[int, int], float] = {}  # this frame's (goal, instance) similarities passed on
 
     def reset(self, ground_truth=None) -> None:
         self._goal = (None, None, None)
         self._previous = None
+        self._inherited = {}
 
     def observe_pairing(self, labels: np.ndarray, match: dict[int, int | None]) -> None:
         """The caller's final pairing of this frame's top-down ``labels`` (after its own
         corrections), which the next :meth:`match` keeps for objects that have not moved.
         Re-paired from scratch at every frame, a non-target the matcher had left alone for
         two steps took the goal of a Rubik's cube a missed grasp had knocked over, and the
-        cube, no longer recognised, went to the bin (rot-sel episode 9)."""
-        self._previous = (self._goal[0], labels.copy(), dict(match))
+        cube, no longer recognised, went to the bin (rot-sel episode 9). How much each goal's
+        object looked like it is kept too, for ``tracking.inherited_pairings``."""
+        sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
+        row = {g: r for r, g in enumerate(g_ids or [])}
+        col = {i: k for k, i in enumerate(c_ids or [])}
+        claims: dict[int, float] = {}  # instance -> how much it looked like its goal
+        for i, g in match.items():
+            if g is None:
+                continue
+            look = self._inherited.get((g, i))
+            if look is None and sim is not None and g in row and i in col:
+                look = float(sim[row[g], col[i]])
+            if look is not None:
+                claims[i] = look
+        self._previous = (self._goal[0], labels.copy(), dict(match), claims)
+
+    def _same_episode(self, labels: np.ndarray) -> bool:
+        prev = self._previous
+        return prev is not None and prev[0] == self._goal[0] and prev[1].shape == labels.shape
 
     def _still_prior(self, labels: np.ndarray, g_ids: list, c_ids: list) -> np.ndarray:
         """(goals, instances) bonus for the pairings of unmoved objects (``still_iou``)."""
         prior = np.zeros((len(g_ids), len(c_ids)), dtype=np.float32)
-        prev, c = self._previous, self.cfg
-        if prev is None or not c.still_bonus or prev[0] != self._goal[0] or prev[1].shape != labels.shape:
+        c = self.cfg
+        if not c.still_bonus or not self._same_episode(labels):
             return prior
-        _, before, paired = prev
-        now_ok, before_ok = labels >= 0, before >= 0
-        if not now_ok.any() or not before_ok.any():
-            return prior
-        base = int(before.max()) + 1
-        both = now_ok & before_ok
-        codes, overlap = np.unique(labels[both].astype(np.int64) * base + before[both], return_counts=True)
-        n_now = np.bincount(labels[now_ok])
-        n_before = np.bincount(before[before_ok])
+        _, before, paired, _ = self._previous
         col, row = {i: k for k, i in enumerate(c_ids)}, {g: r for r, g in enumerate(g_ids)}
-        for code, shared in zip(codes, overlap):
-            i, j = divmod(int(code), base)
-            if i not in col or j not in paired or shared / (n_now[i] + n_before[j] - shared) < c.still_iou:
+        for (i, j), iou in overlaps(labels, before).items():
+            if i not in col or j not in paired or iou < c.still_iou:
                 continue
             g = paired[j]
             if g is None:
@@ -99,6 +114,24 @@ class LearnedMatcher(Matcher):
             elif g in row:
                 prior[row[g], col[i]] += c.still_bonus
         return prior
+
+    def _inherit(self, scored, similarity, cur: TopDownScene, goal_scene: TopDownScene, g_ids, c_ids) -> None:
+        """Raise ``scored`` in place where a goal's object, no longer recognised, passed its
+        pairing on (``tracking.inherited_pairings``); remembered for the next frame's claims."""
+        self._inherited = {}
+        if self.cfg.tracking is None or not self._same_episode(cur.labels) or not len(g_ids) or not len(c_ids):
+            return
+        _, before, paired, claims = self._previous
+        looks = {g: {i: float(similarity[r, k]) for k, i in enumerate(c_ids)} for r, g in enumerate(g_ids)}
+        found = inherited_pairings(
+            cur.labels, before, paired, claims, looks, goal_scene.labels, self.cfg.still_iou, self.cfg.tracking
+        )
+        col, row = {i: k for k, i in enumerate(c_ids)}, {g: r for r, g in enumerate(g_ids)}
+        for (g, i), look in found.items():
+            if g in row and i in col:
+                r, k = row[g], col[i]
+                scored[r, k] = max(scored[r, k], look)
+                self._inherited[(g, i)] = look
 
     @torch.no_grad()
     def describe(self, scene: TopDownScene, ids: list[int] | None = None) -> tuple[list[int], np.ndarray]:
@@ -123,6 +156,7 @@ class LearnedMatcher(Matcher):
         if obs.rgb is None or obs.depth is None:
             raise ValueError("matching needs the current RGB-D image; this observation has none")
         cur = current_view or top_down(obs.rgb, obs.depth, current, obs.intrinsics, obs.extrinsics)
+        self._inherited = {}
         goal_scene, (g_ids, g_desc) = self._goal_scene(obs, goal)
         c_ids, c_desc = self.describe(cur)
         out: dict[int, int | None] = {int(i): None for i in np.unique(current) if i >= 0}
@@ -137,6 +171,7 @@ class LearnedMatcher(Matcher):
                     similarity[r, k] += c.template_weight * score
         if len(g_ids) and len(c_ids):
             scored = similarity + self._still_prior(cur.labels, g_ids, c_ids)
+            self._inherit(scored, similarity, cur, goal_scene, g_ids, c_ids)
             rows, cols = linear_sum_assignment(-scored)
             for r, k in zip(rows, cols):
                 if scored[r, k] >= self.model.config.min_similarity:

@@ -358,10 +358,16 @@ class FailedGraspMemory:
             self._mask(None)[(0, d.rotation, *window)] = True
             return False
         if self.by_place:
-            standing = pooled(height > CHANGED_HEIGHT, cfg.input_stride)
-            if not unreachable and not standing[_window(d, 1)].any():
-                self.forget()  # the object left with the hand: the grasp held (one out of reach never did:
-                return True  # a phantom instance too low to stand out was tried 25 times running)
+            here = _window(d, 1)
+            standing = pooled(height > CHANGED_HEIGHT, cfg.input_stride)[here].any()
+            stood = pooled(before > CHANGED_HEIGHT, cfg.input_stride)[here].any()
+            # The object left with the hand: the grasp held (one out of reach never did: a phantom
+            # instance too low to stand out was tried 25 times running). Where nothing stood
+            # before either, the grasp closed on bare table: a soup can lying down was missed 8 cm
+            # beyond its end 40 times running, each read as held (rot-swap-sel episode 37).
+            if not unreachable and not standing and stood:
+                self.forget()
+                return True
             obj, turns = None, (-1, 0, 1)
             if unreachable:
                 window = _window(d, UNREACHABLE_RADIUS)

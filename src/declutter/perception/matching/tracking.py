@@ -1,0 +1,100 @@
+"""Which instance of this frame is which of the last: the learned matcher's memory of identity.
+
+Paired from its look alone at every frame, an object whose look changed is lost: a soup can a
+missed grasp knocked onto its side looked like its goal at 1.43 before and at -0.26 after,
+the screwdriver (a non-target, 0.69) took the can's goal and the can went to the bin
+(rot-swap-sel episode 37). An object keeps its pairing while nothing looks like its goal as
+much as it did: its successor inherits how well it looked (:func:`inherited_pairings`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    # A goal whose best similarity now is this much below its object's at the last pairing has
+    # lost sight of that object. Frame to frame, an unmoved object's similarity varied by up to
+    # 0.5 in the traces (a spoon: 1.28, 1.76, 1.39, 1.81).
+    drop: float = 0.5
+    radius_cells: int = 60  # 12 cm on the 2 mm grid: where a knocked object is looked for
+    on_goal_share: float = 0.5  # share of a new instance on the goal: the object put there
+
+
+def overlaps(labels: np.ndarray, before: np.ndarray) -> dict[tuple[int, int], float]:
+    """Footprint IoU of every (now, before) pair of instances that share cells."""
+    now_ok, before_ok = labels >= 0, before >= 0
+    both = now_ok & before_ok
+    if not both.any():
+        return {}
+    base = int(before.max()) + 1
+    codes, shared = np.unique(labels[both].astype(np.int64) * base + before[both], return_counts=True)
+    n_now, n_before = np.bincount(labels[now_ok]), np.bincount(before[before_ok])
+    out = {}
+    for code, s in zip(codes, shared):
+        i, j = divmod(int(code), base)
+        out[(i, j)] = float(s / (n_now[i] + n_before[j] - s))
+    return out
+
+
+def inherited_pairings(
+    labels: np.ndarray,
+    before: np.ndarray,
+    paired: dict[int, int | None],
+    claims: dict[int, float],
+    looks: dict[int, dict[int, float]],
+    goal_labels: np.ndarray,
+    still_iou: float,
+    cfg: TrackingConfig,
+) -> dict[tuple[int, int], float]:
+    """{(goal, instance now): similarity} for goals that lost sight of an object of theirs.
+
+    ``paired``: the last frame's pairing of the instances of ``before``; ``claims``: how much
+    each of them looked like its goal then; ``looks``: {goal: {instance now: similarity}};
+    ``still_iou``: the footprint IoU at which an instance is one of the last frame's, unmoved.
+    An object whose goal now sees nothing within ``cfg.drop`` of its claim (its partners on a
+    goal the segmenter merged, still where they lay, aside) passes the claim on to its
+    successor: the instance on the same footprint (it lies where it lay, looking otherwise),
+    else a new instance on the goal (the robot put it there), else the nearest new one within
+    ``cfg.radius_cells`` (knocked), else the only new instance if it was the only one to go
+    (carried to a buffer).
+    """
+    iou = overlaps(labels, before)
+    still = [(i, j) for (i, j), v in iou.items() if v >= still_iou]
+    stayed, kept = {i for i, _ in still}, {j for _, j in still}
+    new = [int(i) for i in np.unique(labels[labels >= 0]) if int(i) not in stayed]
+    gone = [int(j) for j in np.unique(before[before >= 0]) if int(j) not in kept]
+    out: dict[tuple[int, int], float] = {}
+    for j, g in paired.items():
+        if g is None or j not in claims or g not in looks:
+            continue
+        partners = {i for i, k in still if k != j and paired.get(k) == g}
+        seen = [v for i, v in looks[g].items() if i not in partners]
+        if seen and max(seen) >= claims[j] - cfg.drop:
+            continue
+        same = [(iou[(i, k)], i) for i, k in still if k == j]
+        succ = max(same)[1] if same else _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg)
+        if succ is not None:
+            out[(g, succ)] = max(out.get((g, succ), -np.inf), claims[j])
+    return out
+
+
+def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int | None:
+    if not new:
+        return None
+    on_goal = goal_labels == g
+    shares = [(float(on_goal[labels == i].mean()), i) for i in new]
+    share, i = max(shares)
+    if share >= cfg.on_goal_share:
+        return i
+    was = np.argwhere(before == j)
+    if len(was):
+        centre = was.mean(axis=0)
+        dist = [(float(np.hypot(*(np.argwhere(labels == i).mean(axis=0) - centre))), i) for i in new]
+        d, i = min(dist)
+        if d <= cfg.radius_cells:
+            return i
+    return new[0] if len(new) == 1 and gone == [j] else None

@@ -1,0 +1,105 @@
+import numpy as np
+
+from declutter.perception.matching.crops import TopDownScene
+from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
+from declutter.perception.matching.tracking import TrackingConfig, inherited_pairings, overlaps
+
+CFG = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5)
+
+
+def grid(*boxes) -> np.ndarray:
+    out = np.full((64, 64), -1, np.int32)
+    for i, (r, c, h, w) in boxes:
+        out[r : r + h, c : c + w] = i
+    return out
+
+
+BEFORE = grid((0, (5, 5, 8, 8)), (1, (40, 40, 8, 8)))  # 0: the can, paired with goal 7; 1: a non-target
+GOAL = grid((7, (5, 50, 8, 8)))  # the can's goal, far from both
+
+
+def inherit(now, best, claims=None, before=BEFORE, paired=None):
+    """``best``: goal 7's best similarity in this frame (an instance that is not the can's)."""
+    claims = {0: 1.4} if claims is None else claims
+    paired = {0: 7, 1: None} if paired is None else paired
+    return inherited_pairings(now, before, paired, claims, {7: {99: best}}, GOAL, 0.5, CFG)
+
+
+def test_overlaps_are_footprint_iou():
+    now = grid((3, (5, 9, 8, 8)))  # half of object 0's footprint
+    assert overlaps(now, BEFORE) == {(3, 0): 32 / 96}
+
+
+def test_a_knocked_object_that_looks_otherwise_keeps_its_goal():
+    # Knocked 10 cells and lying on its side: nothing looks like goal 7 as the can did.
+    now = grid((5, (15, 5, 6, 10)), (6, (40, 40, 8, 8)))
+    assert inherit(now, 0.7) == {(7, 5): 1.4}
+
+
+def test_a_goal_that_still_sees_its_object_passes_nothing_on():
+    now = grid((5, (15, 5, 6, 10)), (6, (40, 40, 8, 8)))
+    assert inherit(now, 1.0) == {}  # within the 0.5 drop of 1.4
+    assert inherit(now, 0.7, claims={}) == {}  # no claim: the goal had no object
+
+
+def test_a_partner_on_a_merged_goal_does_not_hide_the_loss():
+    # rot episode 46: the can and the foam brick shared a goal instance the segmenter merged;
+    # the brick, unmoved, still looked like it when the can was knocked over.
+    before = grid((0, (5, 5, 8, 8)), (1, (40, 40, 8, 8)), (2, (25, 5, 8, 8)))
+    paired, claims = {0: 7, 1: None, 2: 7}, {0: 1.4, 2: 1.6}
+    now = grid((5, (15, 20, 6, 10)), (6, (40, 40, 8, 8)), (3, (25, 5, 8, 8)))
+    looks = {7: {5: -0.2, 6: 0.1, 3: 1.6}}
+    assert inherited_pairings(now, before, paired, claims, looks, GOAL, 0.5, CFG) == {(7, 5): 1.4}
+
+
+def test_the_successor_is_the_same_footprint_then_the_goal_then_the_nearest():
+    # Where it lay, looking otherwise (tipped in place): the unmoved instance.
+    assert inherit(grid((5, (5, 5, 8, 8)), (6, (40, 40, 8, 8))), 0.0) == {(7, 5): 1.4}
+    # Put on its goal by the robot, far away: the new instance there, not a nearer new one.
+    now = grid((5, (5, 50, 8, 8)), (6, (16, 5, 8, 8)), (8, (40, 40, 8, 8)))
+    assert inherit(now, 0.0) == {(7, 5): 1.4}
+    # Of two new instances near it, the nearer.
+    now = grid((5, (25, 5, 8, 8)), (6, (14, 5, 8, 8)), (8, (40, 40, 8, 8)))
+    assert inherit(now, 0.0) == {(7, 6): 1.4}
+
+
+def test_a_far_new_instance_succeeds_only_if_it_was_the_only_one_to_come_and_go():
+    far = grid((5, (40, 5, 8, 8)), (6, (40, 40, 8, 8)))  # 35 cells away: carried to a buffer
+    assert inherit(far, 0.0) == {(7, 5): 1.4}
+    two_new = grid((5, (40, 5, 8, 8)), (6, (40, 22, 4, 4)), (8, (40, 40, 8, 8)))
+    assert inherit(two_new, 0.0) == {}
+    both_gone = grid((5, (40, 5, 8, 8)))  # the non-target went to the bin as well
+    assert inherit(both_gone, 0.0) == {}
+
+
+def _matcher() -> LearnedMatcher:
+    matcher = LearnedMatcher.__new__(LearnedMatcher)
+    matcher.cfg = MatcherConfig(still_iou=0.5, still_bonus=0.5, tracking=CFG)
+    matcher._goal, matcher.last, matcher._inherited, matcher._previous = ("goal", None, None), {}, {}, None
+    return matcher
+
+
+def test_the_matcher_keeps_a_knocked_objects_pairing_frame_after_frame():
+    # rot-swap-sel episode 37: the can (1.43) knocked over looked like its goal at -0.26; the
+    # screwdriver, a non-target (0.69), would have taken the goal.
+    matcher = _matcher()
+    z = np.zeros((64, 64))
+    goal_scene = TopDownScene(z, z, GOAL)
+    matcher.last = {"similarity": np.array([[1.43, 0.69]]), "goal_ids": [7], "ids": [0, 1]}
+    matcher.observe_pairing(BEFORE, {0: 7, 1: None})
+    for frame in range(2):  # knocked, then lying there still
+        now = grid((5, (15, 5, 6, 10)), (6, (40, 40, 8, 8)))
+        similarity = np.array([[-0.26, 0.69]])
+        scored = similarity + matcher._still_prior(now, [7], [5, 6])
+        matcher._inherit(scored, similarity, TopDownScene(z, z, now), goal_scene, [7], [5, 6])
+        assert scored[0, 0] > scored[0, 1] and scored[0, 0] >= 1.43, frame
+        matcher.last = {"similarity": similarity, "goal_ids": [7], "ids": [5, 6]}
+        matcher.observe_pairing(now, {5: 7, 6: None})
+        assert matcher._previous[3] == {5: 1.43}
+    off = _matcher()
+    off.cfg = MatcherConfig(tracking=None)
+    off.last = {"similarity": np.array([[1.43, 0.69]]), "goal_ids": [7], "ids": [0, 1]}
+    off.observe_pairing(BEFORE, {0: 7, 1: None})
+    scored = np.array([[-0.26, 0.69]])
+    off._inherit(scored, scored.copy(), TopDownScene(z, z, now), goal_scene, [7], [5, 6])
+    assert scored.tolist() == [[-0.26, 0.69]]
