@@ -11,6 +11,7 @@ from declutter.agents.placers import learned as placer_module
 from declutter.agents.placers.learned import LearnedPlacer
 from declutter.graphs.perceived import PerceivedScene
 from declutter.policies.place.policy import PlacePolicy
+from declutter.simulation.heightmap import WorkspaceConfig
 
 N = 256
 
@@ -34,7 +35,8 @@ def _scene():
 
 def _placer(scene) -> LearnedPlacer:
     """The shipped placer, its masks from a sequencer that perceived ``scene``."""
-    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=None)
+    cfg = SimpleNamespace(workspace=WorkspaceConfig())
+    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=None, cfg=cfg)
     placer = LearnedPlacer(
         PlacePolicy.from_pretrained(placer_module.DEFAULT_WEIGHTS), SequencerInstanceMasks(sequencer)
     )
@@ -60,6 +62,20 @@ def test_lifted_pieces_are_found_and_the_hand_hides_what_it_hides():
     seen[100:110, 100:120] = True  # half of it in view, all of that emptied
     assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == [2, 4]
     assert masks.lifted_with(_obs(), 1, scene.current == 1, np.ones((N, N), bool), 0.5) == []
+
+
+def test_a_piece_far_from_the_grasp_point_did_not_come_up_with_the_hand():
+    # rot-sel episode 12: the arm reaching for a ball hid most of a brick placed 34 cm away,
+    # and half of what showed read as emptied.
+    scene = _scene()
+    ws = WorkspaceConfig()
+    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, cfg=SimpleNamespace(workspace=ws))
+    masks = SequencerInstanceMasks(sequencer)
+    gone = (scene.current == 1) | (scene.current == 2) | (scene.current == 4)
+    seen = np.ones((N, N), bool)
+    grasp = ws.to_world(105, 90)  # on piece 1; 2 touches it, 4 lies 15 cm off
+    assert masks.lifted_with(_obs(), 1, gone, seen, 0.5, grasp) == [2]
+    assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == [2, 4]
 
 
 def test_a_mostly_hidden_piece_is_judged_on_what_shows_when_all_of_it_is_gone():

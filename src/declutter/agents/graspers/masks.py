@@ -25,6 +25,11 @@ STRAY_BASE = 10_000  # a graph sequencer names stray k (``Segmenter.last_strays`
 # shows and this share of it was emptied.
 HIDDEN_JUDGE_CELLS = 100  # 4 cm²
 HIDDEN_GONE_SHARE = 0.8
+# m: a piece that came up with the hand comes this near the grasp point (the hand's half-length).
+# The arm reaching for a tennis ball hid two thirds of the foam brick placed 34 cm away; half of
+# what showed read as emptied, the brick counted as lifted with the ball, and the ball, a
+# non-target, was buffered as the brick, off the workspace (rot-sel episode 12).
+LIFT_REACH_M = 0.11
 
 
 @dataclass
@@ -98,11 +103,14 @@ class MaskSource(ABC):
         ``PerceivedScene.may_be_target``); False where pairing is certain."""
         return False
 
-    def lifted_with(self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float) -> list:
+    def lifted_with(
+        self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float, grasp_xy=None
+    ) -> list:
         """Other objects of the grasp-time frame with at least ``share`` of their ``seen``
         cells in ``gone`` (heightmap cells emptied by the grasp): pieces of the object in the
         hand that the segmentation split off. Empty where objects are bodies, not instances.
-        An instance with less than ``share``² of its cells in view is not judged."""
+        An instance with less than ``share``² of its cells in view is not judged, nor, given
+        the grasp point ``grasp_xy``, one that comes no nearer to it than ``LIFT_REACH_M``."""
         return []
 
 
@@ -170,17 +178,24 @@ class SequencerInstanceMasks(MaskSource):
         scene = self.sequencer.last_scene
         return scene is not None and scene.may_be_target(obj)
 
-    def lifted_with(self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float) -> list:
+    def lifted_with(
+        self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float, grasp_xy=None
+    ) -> list:
         scene = self.sequencer.last_scene
         if scene is None or scene.current.shape != gone.shape:
             return []
+        reach = None
+        if grasp_xy is not None:
+            rows, cols = np.indices(scene.current.shape)
+            x, y = self.sequencer.cfg.workspace.to_world(rows, cols)
+            reach = np.hypot(x - grasp_xy[0], y - grasp_xy[1]) <= LIFT_REACH_M
         out = []
         for i in np.unique(scene.current):
             cells = scene.current == i
             visible = int((cells & seen).sum())
             # A placed one counts too: the segmenter cut a tennis ball 3 cm off its goal in two,
             # the piece off the goal went unpaired, and binning it binned the ball (rot-swap-sel).
-            if i < 0 or i == obj:
+            if i < 0 or i == obj or (reach is not None and not (cells & reach).any()):
                 continue
             emptied = int((gone & cells & seen).sum())
             if visible >= share * share * cells.sum():

@@ -177,7 +177,7 @@ class LearnedPlacer(Placer):
         view, grasp = self._grasp
         ws = self.policy.workspace
         gone, seen = self._table_after_lift(obs)
-        lifted = self.masks.lifted_with(obs, self._obj, gone, seen, LIFTED_SHARE)
+        lifted = self.masks.lifted_with(obs, self._obj, gone, seen, LIFTED_SHARE, (grasp.x, grasp.y))
         self.last_lifted = lifted
         for j in lifted:
             region = self.masks.goal_region(obs, j, ws)
