@@ -63,6 +63,17 @@ def test_the_successor_is_the_same_footprint_then_the_goal_then_the_nearest():
     assert inherit(now, 0.0) == {(7, 6): 1.4}
 
 
+def test_an_object_merged_where_it_lay_with_a_newcomer_passes_nothing_on():
+    # rot episode 23: a plum placed beside the spoon merged with it into one larger instance.
+    goal = grid((7, (5, 50, 8, 8)), (8, (3, 13, 12, 8)))  # goal 8: where the plum was put
+    for box, iou in (((3, 3, 12, 16), 0.33), ((5, 5, 8, 13), 0.62)):  # all of 0's footprint, and more
+        now = grid((5, box), (6, (40, 40, 8, 8)))
+        assert round(overlaps(now, BEFORE)[(5, 0)], 2) == iou
+        assert inherited_pairings(now, BEFORE, {0: 7, 1: None}, {0: 1.4}, {7: {99: 0.0}}, goal, 0.5, CFG) == {}
+    # Grown where it stood, on no other goal: a can tipped over there keeps its goal.
+    assert inherit(grid((5, (5, 5, 8, 13)), (6, (40, 40, 8, 8))), 0.0) == {(7, 5): 1.4}
+
+
 def test_a_far_new_instance_succeeds_only_if_it_was_the_only_one_to_come_and_go():
     far = grid((5, (40, 5, 8, 8)), (6, (40, 40, 8, 8)))  # 35 cells away: carried to a buffer
     assert inherit(far, 0.0) == {(7, 5): 1.4}

@@ -22,6 +22,14 @@ class TrackingConfig:
     drop: float = 0.5
     radius_cells: int = 60  # 12 cm on the 2 mm grid: where a knocked object is looked for
     on_goal_share: float = 0.5  # share of a new instance on the goal: the object put there
+    # An object with this share of its footprint inside one instance now that is mostly something
+    # else, lying on another goal, has not moved: the segmenter merged it with an object put on
+    # its goal beside it, and it passes nothing on (the spill split of ``graphs.perceived`` parts
+    # them; a can tipped over where it stood still does). A plum placed beside the
+    # spoon merged with it (IoU 0.64 with the spoon's footprint); the merged instance took the
+    # spoon's goal, so the plum's spilled nothing, a screwdriver took the plum's goal, and the
+    # episode was lost (rot episode 23).
+    merged_share: float = 0.8
 
 
 def overlaps(labels: np.ndarray, before: np.ndarray) -> dict[tuple[int, int], float]:
@@ -55,7 +63,8 @@ def inherited_pairings(
     ``paired``: the last frame's pairing of the instances of ``before``; ``claims``: how much
     each of them looked like its goal then; ``looks``: {goal: {instance now: similarity}};
     ``still_iou``: the footprint IoU at which an instance is one of the last frame's, unmoved.
-    An object whose goal now sees nothing within ``cfg.drop`` of its claim (its partners on a
+    An object merged where it lay with one put on its goal beside it (``cfg.merged_share``) is
+    left to the pairing. Otherwise, an object whose goal now sees nothing within ``cfg.drop`` of its claim (its partners on a
     goal the segmenter merged, still where they lay, aside) passes the claim on to its
     successor: the instance on the same footprint (it lies where it lay, looking otherwise),
     else a new instance on the goal (the robot put it there), else the nearest new one within
@@ -63,6 +72,7 @@ def inherited_pairings(
     (carried to a buffer).
     """
     iou = overlaps(labels, before)
+    merged = _merged_into(labels, before, cfg.merged_share)
     still = [(i, j) for (i, j), v in iou.items() if v >= still_iou]
     stayed, kept = {i for i, _ in still}, {j for _, j in still}
     new = [int(i) for i in np.unique(labels[labels >= 0]) if int(i) not in stayed]
@@ -75,11 +85,37 @@ def inherited_pairings(
         seen = [v for i, v in looks[g].items() if i not in partners]
         if seen and max(seen) >= claims[j] - cfg.drop:
             continue
+        if j in merged and _beside_a_placed_one(labels, before, j, merged[j], g, goal_labels):
+            continue
         same = [(iou[(i, k)], i) for i, k in still if k == j]
         succ = max(same)[1] if same else _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg)
         if succ is not None:
             out[(g, succ)] = max(out.get((g, succ), -np.inf), claims[j])
     return out
+
+
+def _merged_into(labels: np.ndarray, before: np.ndarray, share: float) -> dict[int, int]:
+    """{before: now} for instances of ``before`` with ``share`` of their footprint inside one
+    instance now that is mostly something else (less than ``share`` of it on theirs)."""
+    both = (labels >= 0) & (before >= 0)
+    if not both.any():
+        return {}
+    base = int(before.max()) + 1
+    codes, shared = np.unique(labels[both].astype(np.int64) * base + before[both], return_counts=True)
+    n_now, n_before = np.bincount(labels[labels >= 0]), np.bincount(before[before >= 0])
+    out = {}
+    for code, s in zip(codes, shared):
+        i, j = divmod(int(code), base)
+        if s >= share * n_before[j] and s < share * n_now[i]:
+            out[j] = i
+    return out
+
+
+def _beside_a_placed_one(labels, before, j: int, i: int, g: int, goal_labels: np.ndarray) -> bool:
+    """Whether what instance ``i`` holds beyond ``j``'s old footprint lies mostly on another goal:
+    an object put on its goal beside ``j``, which the segmenter merged with it."""
+    extra = goal_labels[(labels == i) & (before != j)]
+    return bool(len(extra)) and float(((extra >= 0) & (extra != g)).mean()) >= 0.5
 
 
 def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int | None:
