@@ -74,6 +74,15 @@ def test_an_object_merged_where_it_lay_with_a_newcomer_passes_nothing_on():
     assert inherit(grid((5, (5, 5, 8, 13)), (6, (40, 40, 8, 8))), 0.0) == {(7, 5): 1.4}
 
 
+def test_a_new_instance_on_another_goal_is_that_goals_object_not_a_knocked_one():
+    # rot episode 72: the can set on its goal beside the screwdriver.
+    goal = grid((7, (5, 50, 8, 8)), (8, (15, 5, 8, 10)))
+    now = grid((5, (15, 5, 6, 10)), (6, (40, 40, 8, 8)))  # near the can's old place, on goal 8
+    args = ({0: 7, 1: None}, {0: 1.4}, {7: {99: 0.0}}, goal, 0.5, CFG)
+    assert inherited_pairings(now, BEFORE, *args) == {}
+    assert inherit(now, 0.0) == {(7, 5): 1.4}  # on no goal: knocked
+
+
 def test_a_far_new_instance_succeeds_only_if_it_was_the_only_one_to_come_and_go():
     far = grid((5, (40, 5, 8, 8)), (6, (40, 40, 8, 8)))  # 35 cells away: carried to a buffer
     assert inherit(far, 0.0) == {(7, 5): 1.4}

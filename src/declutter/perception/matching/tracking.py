@@ -122,15 +122,20 @@ def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int |
     if not new:
         return None
     on_goal = goal_labels == g
+    on_other = (goal_labels >= 0) & ~on_goal
     shares = [(float(on_goal[labels == i].mean()), i) for i in new]
     share, i = max(shares)
     if share >= cfg.on_goal_share:
         return i
+    # A new instance mostly on another goal is that goal's object, put there: a soup can set
+    # on its goal beside the screwdriver, merged with part of it, took the screwdriver's goal
+    # as its nearest new instance, and the screwdriver was never moved (rot episode 72).
+    free = [i for i in new if float(on_other[labels == i].mean()) < cfg.on_goal_share]
     was = np.argwhere(before == j)
-    if len(was):
+    if len(was) and free:
         centre = was.mean(axis=0)
-        dist = [(float(np.hypot(*(np.argwhere(labels == i).mean(axis=0) - centre))), i) for i in new]
+        dist = [(float(np.hypot(*(np.argwhere(labels == i).mean(axis=0) - centre))), i) for i in free]
         d, i = min(dist)
         if d <= cfg.radius_cells:
             return i
-    return new[0] if len(new) == 1 and gone == [j] else None
+    return free[0] if len(new) == 1 and free and gone == [j] else None
