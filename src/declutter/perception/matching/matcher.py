@@ -63,9 +63,9 @@ class LearnedMatcher(Matcher):
         self.model.eval()
         self._goal: tuple = (None, None, None)
         self.last: dict = {}
-        # (goal key, top-down labels, pairing, {paired instance: how much it looked like its goal}) of the last frame
+        # The last frame's (goal key, top-down labels, pairing, {paired instance: its similarity to its goal}).
         self._previous: tuple | None = None
-        self._inherited: dict[tuple[int, int], float] = {}  # this frame's (goal, instance) similarities passed on
+        self._inherited: dict[tuple[int, int], float] = {}  # this frame's (goal, instance): similarity passed on
 
     def reset(self, ground_truth=None) -> None:
         self._goal = (None, None, None)

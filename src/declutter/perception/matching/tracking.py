@@ -22,13 +22,13 @@ class TrackingConfig:
     drop: float = 0.5
     radius_cells: int = 60  # 12 cm on the 2 mm grid: where a knocked object is looked for
     on_goal_share: float = 0.5  # share of a new instance on the goal: the object put there
-    # An object with this share of its footprint inside one instance now that is mostly something
-    # else, lying on another goal, has not moved: the segmenter merged it with an object put on
-    # its goal beside it, and it passes nothing on (the spill split of ``graphs.perceived`` parts
-    # them; a can tipped over where it stood still does). A plum placed beside the
-    # spoon merged with it (IoU 0.64 with the spoon's footprint); the merged instance took the
-    # spoon's goal, so the plum's spilled nothing, a screwdriver took the plum's goal, and the
-    # episode was lost (rot episode 23).
+    # An object with this share of its footprint inside one instance now, less than this share of
+    # which lies on its footprint and the rest mostly on another goal, has not moved: the segmenter
+    # merged it with an object put on its goal beside it, and it passes nothing on (the spill split
+    # of ``graphs.perceived`` parts them; a can tipped over where it stood still passes its claim).
+    # A plum placed beside the spoon merged with it (IoU 0.64 with the spoon's footprint); the
+    # merged instance took the spoon's goal, so the plum's spilled nothing, a screwdriver took the
+    # plum's goal, and the episode was lost (rot episode 23).
     merged_share: float = 0.8
 
 
@@ -63,13 +63,14 @@ def inherited_pairings(
     ``paired``: the last frame's pairing of the instances of ``before``; ``claims``: how much
     each of them looked like its goal then; ``looks``: {goal: {instance now: similarity}};
     ``still_iou``: the footprint IoU at which an instance is one of the last frame's, unmoved.
-    An object merged where it lay with one put on its goal beside it (``cfg.merged_share``) is
-    left to the pairing. Otherwise, an object whose goal now sees nothing within ``cfg.drop`` of its claim (its partners on a
+
+    An object whose goal now sees nothing within ``cfg.drop`` of its claim (its partners on a
     goal the segmenter merged, still where they lay, aside) passes the claim on to its
     successor: the instance on the same footprint (it lies where it lay, looking otherwise),
     else a new instance on the goal (the robot put it there), else the nearest new one within
-    ``cfg.radius_cells`` (knocked), else the only new instance if it was the only one to go
-    (carried to a buffer).
+    ``cfg.radius_cells`` that lies on no other goal (knocked), else the only new instance if
+    it was the only one to go (carried to a buffer). An object merged where it lay with one
+    put on its goal beside it (``cfg.merged_share``) passes nothing on.
     """
     iou = overlaps(labels, before)
     merged = _merged_into(labels, before, cfg.merged_share)
@@ -111,18 +112,22 @@ def _merged_into(labels: np.ndarray, before: np.ndarray, share: float) -> dict[i
     return out
 
 
+def _on_another_goal(cells: np.ndarray, g: int, goal_labels: np.ndarray, share: float) -> bool:
+    """Whether at least ``share`` of ``cells`` (a mask) lies on goals other than ``g``."""
+    under = goal_labels[cells]
+    return bool(len(under)) and float(((under >= 0) & (under != g)).mean()) >= share
+
+
 def _beside_a_placed_one(labels, before, j: int, i: int, g: int, goal_labels: np.ndarray) -> bool:
     """Whether what instance ``i`` holds beyond ``j``'s old footprint lies mostly on another goal:
     an object put on its goal beside ``j``, which the segmenter merged with it."""
-    extra = goal_labels[(labels == i) & (before != j)]
-    return bool(len(extra)) and float(((extra >= 0) & (extra != g)).mean()) >= 0.5
+    return _on_another_goal((labels == i) & (before != j), g, goal_labels, 0.5)
 
 
 def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int | None:
     if not new:
         return None
     on_goal = goal_labels == g
-    on_other = (goal_labels >= 0) & ~on_goal
     shares = [(float(on_goal[labels == i].mean()), i) for i in new]
     share, i = max(shares)
     if share >= cfg.on_goal_share:
@@ -130,7 +135,7 @@ def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int |
     # A new instance mostly on another goal is that goal's object, put there: a soup can set
     # on its goal beside the screwdriver, merged with part of it, took the screwdriver's goal
     # as its nearest new instance, and the screwdriver was never moved (rot episode 72).
-    free = [i for i in new if float(on_other[labels == i].mean()) < cfg.on_goal_share]
+    free = [i for i in new if not _on_another_goal(labels == i, g, goal_labels, cfg.on_goal_share)]
     was = np.argwhere(before == j)
     if len(was) and free:
         centre = was.mean(axis=0)
