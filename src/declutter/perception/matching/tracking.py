@@ -32,20 +32,23 @@ class TrackingConfig:
     merged_share: float = 0.8
 
 
-def overlaps(labels: np.ndarray, before: np.ndarray) -> dict[tuple[int, int], float]:
-    """Footprint IoU of every (now, before) pair of instances that share cells."""
+def _joint_counts(labels: np.ndarray, before: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
+    """({(now, before): shared cells} for every pair of instances that share cells, cells of
+    each instance now, cells of each instance before), from one ``np.unique``."""
     now_ok, before_ok = labels >= 0, before >= 0
     both = now_ok & before_ok
     if not both.any():
-        return {}
+        return {}, np.zeros(0, np.int64), np.zeros(0, np.int64)
     base = int(before.max()) + 1
     codes, shared = np.unique(labels[both].astype(np.int64) * base + before[both], return_counts=True)
-    n_now, n_before = np.bincount(labels[now_ok]), np.bincount(before[before_ok])
-    out = {}
-    for code, s in zip(codes, shared):
-        i, j = divmod(int(code), base)
-        out[(i, j)] = float(s / (n_now[i] + n_before[j] - s))
-    return out
+    pairs = {divmod(int(code), base): int(n) for code, n in zip(codes, shared)}
+    return pairs, np.bincount(labels[now_ok]), np.bincount(before[before_ok])
+
+
+def overlaps(labels: np.ndarray, before: np.ndarray) -> dict[tuple[int, int], float]:
+    """Footprint IoU of every (now, before) pair of instances that share cells."""
+    pairs, n_now, n_before = _joint_counts(labels, before)
+    return {(i, j): float(s / (n_now[i] + n_before[j] - s)) for (i, j), s in pairs.items()}
 
 
 def inherited_pairings(
@@ -98,18 +101,8 @@ def inherited_pairings(
 def _merged_into(labels: np.ndarray, before: np.ndarray, share: float) -> dict[int, int]:
     """{before: now} for instances of ``before`` with ``share`` of their footprint inside one
     instance now that is mostly something else (less than ``share`` of it on theirs)."""
-    both = (labels >= 0) & (before >= 0)
-    if not both.any():
-        return {}
-    base = int(before.max()) + 1
-    codes, shared = np.unique(labels[both].astype(np.int64) * base + before[both], return_counts=True)
-    n_now, n_before = np.bincount(labels[labels >= 0]), np.bincount(before[before >= 0])
-    out = {}
-    for code, s in zip(codes, shared):
-        i, j = divmod(int(code), base)
-        if s >= share * n_before[j] and s < share * n_now[i]:
-            out[j] = i
-    return out
+    pairs, n_now, n_before = _joint_counts(labels, before)
+    return {j: i for (i, j), s in pairs.items() if s >= share * n_before[j] and s < share * n_now[i]}
 
 
 def _on_another_goal(cells: np.ndarray, g: int, goal_labels: np.ndarray, share: float) -> bool:
