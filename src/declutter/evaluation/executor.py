@@ -30,9 +30,19 @@ class InlineExecutor(Executor):
             yield fn(job)
 
 
-def _exit_with_parent(parent: int) -> None:
-    """Worker initializer: a worker whose parent died (killed, not interrupted) exits too,
-    instead of running on and holding a CPU."""
+def worker_threads(workers: int) -> int:
+    """Torch threads for each of ``workers`` processes: the cores shared out, at least one.
+    Threads beyond a process's share wait on each other: with two busy processes on the two
+    cores, the grasp network's 16 rotations took 0.66 s on two threads and 0.39 s on one."""
+    return max(1, (os.cpu_count() or 1) // workers)
+
+
+def _init_worker(parent: int, threads: int) -> None:
+    """Worker initializer: its share of the cores for torch, and a worker whose parent died
+    (killed, not interrupted) exits too, instead of running on and holding a CPU."""
+    import torch
+
+    torch.set_num_threads(threads)
 
     def watch():
         while os.getppid() == parent:
@@ -47,7 +57,10 @@ class ProcessExecutor(Executor):
 
     def __init__(self, workers: int):
         self.pool = mp.get_context("spawn").Pool(
-            workers, initializer=_exit_with_parent, initargs=(os.getpid(),), maxtasksperchild=None
+            workers,
+            initializer=_init_worker,
+            initargs=(os.getpid(), worker_threads(workers)),
+            maxtasksperchild=None,
         )
 
     def imap_unordered(self, fn, jobs):
