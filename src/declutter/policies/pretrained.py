@@ -37,6 +37,8 @@ class Pretrained:
 
     @classmethod
     def from_pretrained(cls, folder: str | Path):
+        import torch
+
         from declutter.training.checkpoint import load_checkpoint
 
         state, meta = load_checkpoint(folder)
@@ -49,4 +51,7 @@ class Pretrained:
             raise ValueError(
                 f"{folder}: weights do not fit the {cls.__name__} architecture in its config.json: {exc}"
             ) from exc
-        return model.eval()
+        # oneDNN runs convolutions 1.3-2x faster on CPU with channels-last weights (the grasp
+        # network's trunk 0.50 -> 0.36 s for 16 rotations, SegNet 0.16 -> 0.07 s; session 18);
+        # outputs agree to 1e-4. It only touches 4-D weights, so other models are unchanged.
+        return model.eval().to(memory_format=torch.channels_last)
