@@ -146,7 +146,32 @@ def test_a_paired_object_that_came_up_whole_keeps_its_template(monkeypatch):
     placer._drop_left_behind(_obs())
     view, _ = placer._grasp
     assert np.array_equal(view.mask, scene.current == 2) and placer.last_left_behind == 0
-    assert placer.last_lifted == [] and np.array_equal(placer._region, scene.goal == 7)
+    # Piece 1, cut off it, came up too: it keeps no standing cells (next test), not the template.
+    assert placer.last_lifted == [1] and np.array_equal(placer._region, scene.goal == 7)
+
+
+def test_nothing_that_came_up_with_the_hand_stands_on_the_table(monkeypatch):
+    """The held instance, the piece lifted with it and their rims are off the table now: a spoon
+    set 2 cm off its goal took the goal with its own rim and went to a buffer (rot 79)."""
+    from declutter.policies.place.policy import PlaceDecision
+
+    scene = _scene()
+    scene.height[98:112, 78:142] = 0.02  # the rims of 1 and 2, which their masks miss
+    placer = _placer(scene)
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.0, 0.0))
+    _lift_leaves(monkeypatch, scene, placer, stays=scene.current == 3)
+    seen = {}
+
+    def decide(*a, **k):
+        seen["now"] = a[7]
+        return PlaceDecision("bin")
+
+    monkeypatch.setattr(placer.policy, "decide", decide)
+    monkeypatch.setattr(placer, "_goal_view", lambda obs: (scene.color, scene.height))
+    placer.plan(_obs())
+    now = seen["now"]
+    assert not now[95:115, 75:145].any()  # 1, 2 and their rims
+    assert (now[scene.current == 3] == 0.02).all() and (now[scene.current == 4] == 0.02).all()
 
 
 def test_a_target_with_no_free_buffer_is_set_back_where_it_was_picked_once(monkeypatch):

@@ -36,6 +36,11 @@ HAND_ABOVE_M = 0.05
 LEFT_MIN_CELLS = 120  # 4.8 cm²: a plum's footprint is about 20 cm²
 LEFT_MIN_SHARE = 0.15
 LEFT_GROW_CELLS = 2  # the rim of what stayed goes with it
+# The held object's rim, which its instance mask misses (the learned foreground loses the edges),
+# went up with it: cells this near the mask are not standing on the table any more. Counted as
+# standing, the rim of a spoon set 2 cm off its goal covered 53 of its goal's cells, the goal
+# was taken, and the spoon went to a buffer instead of back onto it (rot episode 79, twice).
+HELD_RIM_CELLS = 3
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
 
 
@@ -76,6 +81,7 @@ class LearnedPlacer(Placer):
         self._goal: tuple | None = None
         self._region, self._matched, self._turn_prior, self._maybe = None, True, None, False
         self._obj, self._lift_checked = None, True
+        self._lifted_cells = None
         self._stray: tuple | None = None  # (grid, workspace heightmap) of an object picked up off it
         self._tries, self._put_back_tried = 0, False
         self._failed_turns: list[float] = []
@@ -108,6 +114,7 @@ class LearnedPlacer(Placer):
             view = self.masks.view(obs, obj, ws)
         self._grasp = (view, action)
         self._obj, self._lift_checked, self.last_lifted = obj, self._stray is not None, []
+        self._lifted_cells: np.ndarray | None = None  # grid cells of other instances that came up with it
         self.last_left_behind = 0
         self._tries, self._put_back_tried = 0, False
         self._failed_turns: list[float] = []
@@ -177,8 +184,7 @@ class LearnedPlacer(Placer):
         view, grasp = self._grasp
         ws = self.policy.workspace
         gone, seen = self._table_after_lift(obs)
-        lifted = self.masks.lifted_with(obs, self._obj, gone, seen, LIFTED_SHARE, (grasp.x, grasp.y))
-        self.last_lifted = lifted
+        lifted = self._note_lifted(obs, gone, seen)
         for j in lifted:
             region = self.masks.goal_region(obs, j, ws)
             if region is not None:
@@ -187,6 +193,19 @@ class LearnedPlacer(Placer):
                 mask = view.mask | self.masks.view(obs, j, ws).mask
                 self._grasp = (TargetView(view.color, view.height, mask), grasp)
                 return
+
+    def _note_lifted(self, obs: Observation, gone: np.ndarray, seen: np.ndarray) -> list:
+        """The other instances that came up with the grasped one (``lifted_with``), and their
+        cells: none of them stands on the table now. A screwdriver's shaft, cut off the handle
+        that was grasped, lay on the screwdriver's goal 3 cm away; counted as standing there,
+        it took the goal, and the screwdriver went to a buffer (rot episode 79)."""
+        _, grasp = self._grasp
+        lifted = self.masks.lifted_with(obs, self._obj, gone, seen, LIFTED_SHARE, (grasp.x, grasp.y))
+        self.last_lifted = lifted
+        if lifted:
+            ws = self.policy.workspace
+            self._lifted_cells = np.any([self.masks.view(obs, j, ws).mask for j in lifted], axis=0)
+        return lifted
 
     def _drop_left_behind(self, obs: Observation) -> None:
         """For a paired object, the part of its instance that stayed on the table is another
@@ -200,6 +219,7 @@ class LearnedPlacer(Placer):
         self._lift_checked = True
         view, grasp = self._grasp
         gone, seen = self._table_after_lift(obs)
+        self._note_lifted(obs, gone, seen)
         stayed = view.mask & seen & ~gone & (view.height > OCCUPIED_HEIGHT)
         total = int(view.mask.sum())
         if stayed.sum() < max(LEFT_MIN_CELLS, LEFT_MIN_SHARE * total) or (view.mask & gone).sum() < LEFT_MIN_CELLS:
@@ -230,9 +250,12 @@ class LearnedPlacer(Placer):
         # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
         grasp_yaw = normalize_grasp_yaw(grasp.yaw)
         goal_color, goal_height = self._goal_view(obs)
-        # What stands on the table now: the grasp-time view without the grasped object. The live
+        # What stands on the table now: the grasp-time view without the grasped object, what
+        # came up with it and their rims (``HELD_RIM_CELLS``). The live
         # view shows the hand and the held object over the grasp point, on what may be its goal.
-        now_height = np.where(view.mask, 0.0, view.height)
+        held = view.mask if self._lifted_cells is None else view.mask | self._lifted_cells
+        rim = binary_dilation(held, np.ones((3, 3), bool), iterations=HELD_RIM_CELLS)
+        now_height = np.where(rim, 0.0, view.height)
         # The template is centred on the object, as in training, wherever it was grasped.
         anchor = grasp_point(view.mask, self.policy.workspace) if view.mask.any() else None
         avoid = self._failed_buffers
