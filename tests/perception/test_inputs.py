@@ -117,3 +117,12 @@ def test_strays_are_objects_off_the_workspace_within_reach_not_the_bin_or_the_ro
     )
     assert set(np.unique(seg[kept == 0])) == {on} and kept.max() == 0
     assert set(np.unique(seg[strays == 0])) == {off} and strays.max() == 0  # not the bin, robot or far box
+
+
+def test_downsampled_colour_is_the_truncated_block_mean():
+    rng = np.random.default_rng(1)
+    for factor in (2, 3, 4):
+        rgb = rng.integers(0, 256, size=(48, 72, 3), dtype=np.uint8)
+        small, _, _ = downsample_rgbd(rgb, np.ones((48, 72), np.float32), np.eye(3), factor)
+        blocks = rgb.reshape(48 // factor, factor, 72 // factor, factor, 3)
+        assert np.array_equal(small, blocks.mean(axis=(1, 3)).astype(np.uint8))
