@@ -81,7 +81,7 @@ class LearnedPlacer(Placer):
         self._goal: tuple | None = None
         self._region, self._matched, self._turn_prior, self._maybe = None, True, None, False
         self._obj, self._lift_checked = None, True
-        self._lifted_cells = None
+        self._lifted_cells: np.ndarray | None = None  # grid cells of other instances that came up with it
         self._stray: tuple | None = None  # (grid, workspace heightmap) of an object picked up off it
         self._tries, self._put_back_tried = 0, False
         self._failed_turns: list[float] = []
@@ -114,7 +114,7 @@ class LearnedPlacer(Placer):
             view = self.masks.view(obs, obj, ws)
         self._grasp = (view, action)
         self._obj, self._lift_checked, self.last_lifted = obj, self._stray is not None, []
-        self._lifted_cells: np.ndarray | None = None  # grid cells of other instances that came up with it
+        self._lifted_cells = None
         self.last_left_behind = 0
         self._tries, self._put_back_tried = 0, False
         self._failed_turns: list[float] = []
@@ -196,9 +196,8 @@ class LearnedPlacer(Placer):
 
     def _note_lifted(self, obs: Observation, gone: np.ndarray, seen: np.ndarray) -> list:
         """The other instances that came up with the grasped one (``lifted_with``), and their
-        cells: none of them stands on the table now. A screwdriver's shaft, cut off the handle
-        that was grasped, lay on the screwdriver's goal 3 cm away; counted as standing there,
-        it took the goal, and the screwdriver went to a buffer (rot episode 79)."""
+        cells: none of them stands on the table now, so none takes the held object's goal (a
+        piece of the held object lying on its goal would send it to a buffer)."""
         _, grasp = self._grasp
         lifted = self.masks.lifted_with(obs, self._obj, gone, seen, LIFTED_SHARE, (grasp.x, grasp.y))
         self.last_lifted = lifted
