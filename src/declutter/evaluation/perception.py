@@ -103,7 +103,7 @@ def eval_perception(
     from declutter.tasks.scene import SceneSampler
 
     parts = {
-        s: (None if s == "oracle" else make_segmenter(s, segnet_weights if s == "learned" else None))
+        s: (None if s == "oracle" else make_segmenter(s, segnet_weights if s.startswith("learned") else None))
         for s in segmenters
     }
     matcher = LearnedMatcher(matcher_weights)

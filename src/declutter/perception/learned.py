@@ -12,6 +12,7 @@ from declutter.perception.base import ImageSegmenter
 from declutter.perception.inputs import downsample_rgbd, network_input
 from declutter.perception.segmentation import SegNet
 from declutter.perception.segmentation.cluster import cluster_instances, upsample_labels
+from declutter.perception.segmentation.depth_split import split_at_depth_jumps
 from declutter.simulation.camera import world_ray_planes
 
 SEGNET_WEIGHTS = Path(__file__).resolve().parents[1] / "assets" / "weights" / "segnet"
@@ -28,6 +29,11 @@ class LearnedSegmenterConfig:
     # were set on the masks without it (rot, first 26 episodes: 21 -> 16 completed).
     grow_px: int = 0
     min_height: float = 0.006  # m
+    # Instances are split where the depth jumps by more than this along a closed line, into
+    # pieces of at least ``split_min_pixels`` (``segmentation/depth_split.py``; 0: off). It mends
+    # the merges the boundary head leaves, most of them a tall object in front of another.
+    split_step: float = 0.01  # m
+    split_min_pixels: int = 300  # full-resolution pixels
 
 
 class LearnedSegmenter(ImageSegmenter):
@@ -55,6 +61,10 @@ class LearnedSegmenter(ImageSegmenter):
         if self.cfg.grow_px:
             labels = grow_into_raised_pixels(
                 labels, depth, intrinsics, extrinsics, self.cfg.grow_px, self.cfg.min_height
+            )
+        if self.cfg.split_step > 0:
+            labels = split_at_depth_jumps(
+                labels, depth, intrinsics, extrinsics, self.cfg.split_step, self.cfg.split_min_pixels
             )
         return labels
 

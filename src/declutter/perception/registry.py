@@ -6,15 +6,17 @@ from pathlib import Path
 
 from declutter.perception.base import Matcher, Segmenter
 
-SEGMENTERS = ("learned", "geometric", "oracle")
+# ``learned-network``: the learned segmenter without its depth split (an ablation).
+SEGMENTERS = ("learned", "learned-network", "geometric", "oracle")
 MATCHERS = ("learned", "oracle")
 
 
 def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
-    if name == "learned":
-        from declutter.perception.learned import LearnedSegmenter
+    if name in ("learned", "learned-network"):
+        from declutter.perception.learned import LearnedSegmenter, LearnedSegmenterConfig
 
-        return LearnedSegmenter(weights)
+        config = LearnedSegmenterConfig(split_step=0.0) if name == "learned-network" else None
+        return LearnedSegmenter(weights, config=config)
     if name == "geometric":
         from declutter.perception.geometric import GeometricSegmenter
 
