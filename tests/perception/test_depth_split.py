@@ -52,3 +52,10 @@ def test_missing_readings_never_cut():
 def test_an_empty_segmentation_is_returned_as_it_is():
     depth, labels = _scene()
     assert np.array_equal(split_at_depth_jumps(labels, depth, K, POSE), labels)
+
+
+def test_the_learned_segmenter_splits_and_learned_network_does_not():
+    from declutter.perception.registry import make_segmenter
+
+    assert make_segmenter("learned").cfg.split_step > 0
+    assert make_segmenter("learned-network").cfg.split_step == 0

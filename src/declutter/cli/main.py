@@ -280,7 +280,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--sequencer", default=None, help="swap the sequencing part: oracle, simgnn, exact-ged, position-graph, none"
     )
-    ev.add_argument("--segmenter", default=None, help="learned, geometric or oracle (brings the exact-ged sequencer)")
+    ev.add_argument(
+        "--segmenter",
+        default=None,
+        help="learned, learned-network (no depth split), geometric or oracle (brings the exact-ged sequencer)",
+    )
     ev.add_argument(
         "--matcher", default=None, help="learned or oracle (default: learned unless the segmenter is oracle)"
     )

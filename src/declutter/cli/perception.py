@@ -31,7 +31,11 @@ def register(sub) -> None:
     ep.add_argument("--setting", default="rot-sel", help="one setting or a comma-separated list")
     ep.add_argument("--scenes", type=int, default=200)
     ep.add_argument("--objects", default="test")
-    ep.add_argument("--segmenter", default="learned", help="learned, geometric, oracle, or a comma-separated list")
+    ep.add_argument(
+        "--segmenter",
+        default="learned",
+        help="learned, learned-network (no depth split), geometric, oracle, or a comma-separated list",
+    )
     ep.add_argument("--seed", type=int, default=0)
     ep.add_argument("--clean", action="store_true", help="no depth noise (default: D415-like noise on both images)")
     ep.add_argument("--out", default="runs/perception/eval")
