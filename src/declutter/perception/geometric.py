@@ -15,7 +15,7 @@ import numpy as np
 from scipy import ndimage
 
 from declutter.perception.base import ImageSegmenter
-from declutter.perception.inputs import world_points
+from declutter.perception.inputs import depth_jumps, world_points
 
 
 @dataclass(frozen=True)
@@ -41,16 +41,7 @@ class GeometricSegmenter(ImageSegmenter):
         z = np.where(valid, pts[..., 2], 0.0)
         fg = valid & (z > c.min_height)
         # Cut where the 3D distance between neighbouring pixels jumps.
-        jump = np.zeros_like(fg)
-        for axis in (0, 1):
-            d = np.linalg.norm(np.diff(pts, axis=axis), axis=-1) > c.edge_step
-            if axis == 0:
-                jump[1:, :] |= d
-                jump[:-1, :] |= d
-            else:
-                jump[:, 1:] |= d
-                jump[:, :-1] |= d
-        core = fg & ~jump
+        core = fg & ~depth_jumps(pts, c.edge_step)
         labels, n = ndimage.label(core)
         if n == 0:
             return np.full(depth.shape, -1, dtype=np.int32)

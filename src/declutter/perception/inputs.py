@@ -42,6 +42,23 @@ def world_points(depth: np.ndarray, intrinsics: np.ndarray, extrinsics: np.ndarr
     return pts, valid
 
 
+def depth_jumps(pts: np.ndarray, step: float, valid: np.ndarray | None = None) -> np.ndarray:
+    """(H, W) bool: pixels whose 3D point (``pts``, (H, W, 3)) lies more than ``step`` metres from
+    a 4-neighbour's, where objects part. With ``valid``, only pairs of two valid readings count."""
+    cut = np.zeros(pts.shape[:2], dtype=bool)
+    for axis in (0, 1):
+        jump = np.linalg.norm(np.diff(pts, axis=axis), axis=-1) > step
+        if valid is not None:
+            jump &= valid[1:, :] & valid[:-1, :] if axis == 0 else valid[:, 1:] & valid[:, :-1]
+        if axis == 0:
+            cut[1:, :] |= jump
+            cut[:-1, :] |= jump
+        else:
+            cut[:, 1:] |= jump
+            cut[:, :-1] |= jump
+    return cut
+
+
 def downsample_rgbd(
     rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, factor: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage
 
+from declutter.perception.inputs import depth_jumps
 from declutter.simulation.camera import world_ray_planes
 
 
@@ -24,15 +25,13 @@ def split_at_depth_jumps(
     extrinsics: np.ndarray,
     step: float = 0.01,
     min_pixels: int = 300,
-    median: int = 1,
 ) -> np.ndarray:
     """``labels`` (-1 background) with every instance cut where neighbouring pixels' 3D points
-    (of the ``median``-filtered depth, both readings valid) lie more than ``step`` metres apart.
-    An instance whose remainder has two or more connected pieces of ``min_pixels`` or more is
-    split into them (the largest keeps its id, the others get new ones); every other pixel of it
-    joins the nearest such piece. Missing readings (0) never cut. ``median`` 1 (the default)
-    filters nothing: with D415 noise a 3 or 5 px median changed no result on 38 test scenes and
-    cost 12-40 ms per image."""
+    (both readings valid) lie more than ``step`` metres apart. An instance whose remainder has
+    two or more connected pieces of ``min_pixels`` or more is split into them (the largest keeps
+    its id, the others get new ones); every other pixel of it joins the nearest such piece.
+    Missing readings (0) never cut. The depth is not median-filtered: with D415 noise a 3 or 5 px
+    median changed no result on 38 test scenes and cost 12-40 ms per image."""
     boxes = ndimage.find_objects(labels + 1)  # boxes[i]: id i's box, None where no such id
     ids = [i for i, box in enumerate(boxes) if box is not None]
     if not ids:
@@ -44,25 +43,15 @@ def split_at_depth_jumps(
     next_id = ids[-1] + 1
     for i in ids:
         rows, cols = boxes[i]
-        # One pixel of margin so the median filter sees the instance's edge as it is.
+        # One pixel of margin, so that the jumps at the instance's own edge cut it too.
         r0, r1 = max(rows.start - 1, 0), min(rows.stop + 1, h)
         c0, c1 = max(cols.start - 1, 0), min(cols.stop + 1, w)
         mask = labels[r0:r1, c0:c1] == i
         if mask.sum() < 2 * min_pixels:
             continue
         d = depth[r0:r1, c0:c1]
-        if median > 1:
-            d = ndimage.median_filter(d, median, mode="nearest")
-        valid = d > 0
-        pts = d[None] * rays[:, r0:r1, c0:c1] + pose[:3, 3, None, None]
-        cut = np.zeros_like(mask)
-        dr = (np.linalg.norm(pts[:, 1:] - pts[:, :-1], axis=0) > step) & valid[1:] & valid[:-1]
-        dc = (np.linalg.norm(pts[:, :, 1:] - pts[:, :, :-1], axis=0) > step) & valid[:, 1:] & valid[:, :-1]
-        cut[1:] |= dr
-        cut[:-1] |= dr
-        cut[:, 1:] |= dc
-        cut[:, :-1] |= dc
-        core = mask & ~cut
+        pts = (d[None] * rays[:, r0:r1, c0:c1] + pose[:3, 3, None, None]).transpose(1, 2, 0)
+        core = mask & ~depth_jumps(pts, step, d > 0)
         pieces, n = ndimage.label(core)
         if n < 2:
             continue
