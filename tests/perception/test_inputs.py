@@ -98,25 +98,27 @@ def test_instances_grow_into_raised_rim_pixels_but_not_across_the_table():
     assert np.array_equal(grow_into_raised_pixels(labels, depth, cam.intrinsics, ext, px=0), labels)
 
 
-def test_strays_are_objects_off_the_workspace_within_reach_not_the_bin_or_the_robot(world):
+def test_strays_are_objects_off_the_workspace_within_reach_not_the_bin_its_walls_or_the_robot(world):
     from declutter.perception.inputs import split_by_workspace
     from declutter.simulation.objects import resolve_objects
 
     model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
     on = world.add_object(model, 0.5, 0.0, 0.0)
     off = world.add_object(model, 0.5, -0.34, 0.0)  # off the workspace, in reach
-    binned = world.add_object(model, 0.44, 0.45, 0.0)  # in the bin
+    binned = world.add_object(model, *world.cfg.bin.center, 0.0)  # in the bin
     far = world.add_object(model, 0.86, -0.2, 0.0)  # on the table, out of reach
     world.settle()
     image = world.render()
     seg = image.segmentation
     assert all((seg == b).sum() > 1000 for b in (on, off, binned, far, world.robot.body))  # all in view
-    labels = np.where(np.isin(seg, [on, off, binned, far, world.robot.body]), seg, -1).astype(np.int32)
+    # The bin's walls read as objects too (as the learned segmenter may see them): they are no strays.
+    walls = list(world.bin_bodies)
+    labels = np.where(np.isin(seg, [on, off, binned, far, world.robot.body, *walls]), seg, -1).astype(np.int32)
     kept, strays = split_by_workspace(
         labels, image.depth, image.intrinsics, image.extrinsics, world.cfg.workspace.bounds
     )
     assert set(np.unique(seg[kept == 0])) == {on} and kept.max() == 0
-    assert set(np.unique(seg[strays == 0])) == {off} and strays.max() == 0  # not the bin, robot or far box
+    assert set(np.unique(seg[strays == 0])) == {off} and strays.max() == 0  # not the bin, its walls, robot or far box
 
 
 def test_downsampled_colour_is_the_truncated_block_mean():

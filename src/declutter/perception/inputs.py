@@ -9,6 +9,7 @@ import numpy as np
 
 from declutter.perception.base import pixels_by_instance
 from declutter.simulation.camera import depth_to_points
+from declutter.simulation.world import BinConfig
 
 MAX_DEPTH = 3.0  # m: readings beyond this (or non-finite, or <= 0) count as missing
 
@@ -93,10 +94,10 @@ def network_input(rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, ex
 
 # Where an object knocked off the workspace can still be picked up from (x, y ranges, m): the
 # Panda's top-down reach on the table, measured with ``Panda.reachable`` on a 5 cm grid, less
-# the bin (whose box is left out below). A median point higher than STRAY_MAX_Z is no object on
-# the table (the arm reaching over it).
+# the bin (its box and 1 cm around it: its walls are no stray). A median point higher than
+# STRAY_MAX_Z is no object on the table (the arm reaching over it).
 STRAY_REACH = ((0.16, 0.74), (-0.42, 0.42))
-STRAY_BIN = ((0.26, 0.62), (0.30, 0.60))
+STRAY_BIN = BinConfig().outer_bounds + np.array([-0.01, 0.01])
 STRAY_MAX_Z = 0.20
 STRAY_MIN_PIXELS = 150
 

@@ -21,11 +21,21 @@ from declutter.simulation.robot import Panda, RobotConfig
 
 @dataclass(frozen=True)
 class BinConfig:
-    # Holds the 10 non-targets of a cluttered episode without piling over the walls.
+    # Holds the up to 15 non-targets of a cluttered episode. 15 test objects dropped in one
+    # after another (tools/bin_fill_trials.py, 10 trials): a 32 x 26 cm tray with 7 cm walls
+    # let 9 of 150 over its walls, in 7 of the 10 trials (the oracle agent's clutter failures);
+    # this one let 2 of 150, in 2 trials (both just past the wall, within the camera's view of
+    # the workspace). Moved 2 cm away from the workspace, it let 6 over, 3 out of reach.
     center: tuple[float, float] = (0.44, 0.45)
-    inner_size: tuple[float, float] = (0.32, 0.26)
-    wall_height: float = 0.07
+    inner_size: tuple[float, float] = (0.40, 0.30)
+    wall_height: float = 0.09
     wall_thickness: float = 0.01
+
+    @property
+    def outer_bounds(self) -> np.ndarray:
+        """[[x0, x1], [y0, y1]] of the tray with its walls, in world metres."""
+        half = np.asarray(self.inner_size) / 2 + self.wall_thickness
+        return np.stack([np.asarray(self.center) - half, np.asarray(self.center) + half], axis=1)
 
 
 @dataclass(frozen=True)
