@@ -30,7 +30,7 @@ def one_trial(world: World, pool, n: int, rng: np.random.Generator) -> dict:
     prim = Primitives(world)
     binned: list[tuple[int, str]] = []
     not_held = 0
-    for k in range(n):
+    for _ in range(n):
         model = pool[int(rng.integers(len(pool)))]
         x, y, yaw = rng.uniform(0.45, 0.55), rng.uniform(-0.05, 0.05), rng.uniform(0, 2 * math.pi)
         body = world.add_object(model, float(x), float(y), float(yaw))
