@@ -141,3 +141,28 @@ def test_goal_fragments_join_the_instance_they_touch_or_go_and_small_objects_sta
     assert (image[10:30, 30:34] == 1).all()  # the inputs are left as they were
     same_image, same_grid = absorb_goal_fragments(image, grid, [])
     assert same_image is image and same_grid is grid
+
+
+def test_a_small_goal_piece_near_a_goal_object_is_a_fragment_even_when_the_current_scene_has_its_size():
+    """A screwdriver's shaft cut off its handle in both images: the current piece is its size."""
+    from declutter.graphs.perceived import GOAL_FRAGMENT_REACH, absorb_goal_fragments, goal_fragments
+
+    image = np.full((60, 80), -1, np.int32)
+    image[10:30, 10:20] = 0  # the handle
+    image[10:30, 26:28] = 1  # the shaft, a gap of 6 pixels away: it touches nothing
+    image[50:55, 70:75] = 2  # a small object on its own
+    grid = np.full((256, 256), -1, np.int32)
+    grid[0:30, 0:20] = 0  # 600 cells
+    grid[0:30, 26:30] = 1  # 120 cells, 6 cells from the handle
+    grid[100:110, 100:112] = 2  # 120 cells, far from both
+    current = np.full((256, 256), -1, np.int32)
+    current[50:80, 50:70] = 7  # the handle now
+    current[50:80, 76:80] = 8  # its shaft, goal 1's size (and goal 2's)
+    assert goal_fragments(grid, current) == [1]
+    far = grid.copy()
+    far[0:30, 26:30] = -1
+    far[0:30, 20 + GOAL_FRAGMENT_REACH + 2 : 20 + GOAL_FRAGMENT_REACH + 6] = 1
+    assert goal_fragments(far, current) == []  # beyond reach, a small object's goal stays
+    new_image, new_grid = absorb_goal_fragments(image, grid, [1])
+    assert (new_image[10:30, 26:28] == 0).all() and (new_grid[0:30, 26:30] == 0).all()
+    assert (new_grid[100:110, 100:112] == 2).all() and (new_image[50:55, 70:75] == 2).all()

@@ -30,6 +30,15 @@ UNFILLED_COVER = 0.5  # a goal instance less covered than this by current object
 # and 100 rot-sel episodes, instances that held 30 % of an object had 411 cells or more; the
 # rest, 44-164.
 GOAL_FRAGMENT_CELLS = 250  # 10 cm²
+# ... and so is one this near (grid cells) a goal instance of at least GOAL_FRAGMENT_CELLS,
+# whatever the current scene shows: the screwdriver's thin shaft, cut off its handle in the
+# goal image, is cut off in the current image too, so a piece its size is always there. On
+# the learned segmenter's goal images of the first 30 rot-clutter-sel and 60 rot-sel episodes
+# (test objects), every one of the 21 small instances was such a piece, 1-13.4 cells from the
+# nearest other instance (the size rule alone caught 9). None of the test objects is this
+# small; an unseen one that is keeps its goal only when it lies this far from the others (in
+# clutter, 88 of 235 whole goal instances had another within 15 cells).
+GOAL_FRAGMENT_REACH = 15  # 3 cm
 FRAGMENT_RING_PX = 3  # camera pixels around a piece where its neighbours are looked for
 # A paired goal instance this much larger than what is paired with it, with room for MERGED_ROOM_FIT
 # of an unpaired object, may be two goal objects the segmenter merged: it is unfilled too. A padlock
@@ -167,37 +176,62 @@ def perceive(
 
 
 def goal_fragments(grid_labels: np.ndarray, current: np.ndarray) -> list[int]:
-    """Goal instances smaller than ``GOAL_FRAGMENT_CELLS`` on the grid with no current instance
-    of their size (half to twice their area): every goal object is in the current scene, so
-    such a goal instance is a piece cut off a goal object. A small object stays a goal while
-    the current scene shows something its size."""
+    """Goal instances smaller than ``GOAL_FRAGMENT_CELLS`` on the grid that lie within
+    ``GOAL_FRAGMENT_REACH`` of a larger goal instance, or have no current instance of their
+    size (half to twice their area): every goal object is in the current scene, so such a goal
+    instance is a piece cut off a goal object. A small object on its own stays a goal while the
+    current scene shows something its size."""
     ids, counts = np.unique(grid_labels[grid_labels >= 0], return_counts=True)
     sizes = np.bincount(current[current >= 0].ravel())
     sizes = sizes[sizes > 0]
-    return [
-        int(i)
-        for i, n in zip(ids, counts)
-        if n < GOAL_FRAGMENT_CELLS and not ((sizes >= n / 2) & (sizes <= 2 * n)).any()
-    ]
+    large = np.isin(grid_labels, ids[counts >= GOAL_FRAGMENT_CELLS])
+    out = []
+    for i, n in zip(ids, counts):
+        if n >= GOAL_FRAGMENT_CELLS:
+            continue
+        if not ((sizes >= n / 2) & (sizes <= 2 * n)).any() or _nearest_large(grid_labels, int(i), large) is not None:
+            out.append(int(i))
+    return out
+
+
+def _nearest_large(grid_labels: np.ndarray, i: int, large: np.ndarray) -> int | None:
+    """The goal instance of ``large`` (a mask of the large ones' cells) nearest to instance ``i``
+    on the grid, if it lies within ``GOAL_FRAGMENT_REACH`` cells; else None."""
+    if not large.any():
+        return None
+    dist, (rows, cols) = ndimage.distance_transform_edt(~large, return_indices=True)
+    cells = np.flatnonzero(grid_labels.ravel() == i)
+    if not len(cells):
+        return None
+    k = cells[np.argmin(dist.ravel()[cells])]
+    if dist.ravel()[k] > GOAL_FRAGMENT_REACH:
+        return None
+    return int(grid_labels[rows.ravel()[k], cols.ravel()[k]])
 
 
 def absorb_goal_fragments(
     image_labels: np.ndarray, grid_labels: np.ndarray, fragments: list[int]
 ) -> tuple[np.ndarray, np.ndarray]:
     """The goal segmentation (camera pixels, heightmap grid) with each of ``fragments`` joined
-    to the goal instance it touches most in the image, or dropped if it touches none: a piece
-    cut off a goal object is a goal no object fills. A padlock was paired with a 78-cell piece
-    of the screwdriver's goal and set there, and the screwdriver then went onto the padlock's
-    goal (rot episode 43)."""
+    to the goal instance it touches most in the image, else to the large goal instance within
+    ``GOAL_FRAGMENT_REACH`` of it on the grid, else dropped: a piece cut off a goal object is a
+    goal no object fills. A padlock was paired with a 78-cell piece of the screwdriver's goal
+    and set there, and the screwdriver then went onto the padlock's goal (rot episode 43)."""
     if not fragments:
         return image_labels, grid_labels
     image_labels, grid_labels = image_labels.copy(), grid_labels.copy()
+    ids, counts = np.unique(grid_labels[grid_labels >= 0], return_counts=True)
+    large = np.isin(grid_labels, ids[(counts >= GOAL_FRAGMENT_CELLS) & ~np.isin(ids, fragments)])
     for f in fragments:
         piece = image_labels == f
         ring = ndimage.binary_dilation(piece, iterations=FRAGMENT_RING_PX) & ~piece
         near = image_labels[ring]
         near = near[(near >= 0) & ~np.isin(near, fragments)]
-        to = int(np.bincount(near).argmax()) if len(near) else -1
+        if len(near):
+            to = int(np.bincount(near).argmax())
+        else:
+            nearest = _nearest_large(grid_labels, f, large)
+            to = -1 if nearest is None else nearest
         image_labels[piece] = to
         grid_labels[grid_labels == f] = to
     return image_labels, grid_labels
