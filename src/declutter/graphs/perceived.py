@@ -184,29 +184,44 @@ def goal_fragments(grid_labels: np.ndarray, current: np.ndarray) -> list[int]:
     ids, counts = np.unique(grid_labels[grid_labels >= 0], return_counts=True)
     sizes = np.bincount(current[current >= 0].ravel())
     sizes = sizes[sizes > 0]
-    large = np.isin(grid_labels, ids[counts >= GOAL_FRAGMENT_CELLS])
+    near, mapped = None, False  # (distance, nearest large instance) per cell, computed once when needed
     out = []
     for i, n in zip(ids, counts):
         if n >= GOAL_FRAGMENT_CELLS:
             continue
-        if not ((sizes >= n / 2) & (sizes <= 2 * n)).any() or _nearest_large(grid_labels, int(i), large) is not None:
+        if not ((sizes >= n / 2) & (sizes <= 2 * n)).any():
+            out.append(int(i))
+            continue
+        if not mapped:
+            near, mapped = (
+                _nearest_large_map(grid_labels, np.isin(grid_labels, ids[counts >= GOAL_FRAGMENT_CELLS])),
+                True,
+            )
+        if _nearest_large(grid_labels, int(i), near) is not None:
             out.append(int(i))
     return out
 
 
-def _nearest_large(grid_labels: np.ndarray, i: int, large: np.ndarray) -> int | None:
-    """The goal instance of ``large`` (a mask of the large ones' cells) nearest to instance ``i``
-    on the grid, if it lies within ``GOAL_FRAGMENT_REACH`` cells; else None."""
+def _nearest_large_map(grid_labels: np.ndarray, large: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """For every grid cell, its distance (cells) to the nearest cell of ``large`` (a mask of the
+    large goal instances' cells) and that cell's instance; None if there is none."""
     if not large.any():
         return None
     dist, (rows, cols) = ndimage.distance_transform_edt(~large, return_indices=True)
+    return dist, grid_labels[rows, cols]
+
+
+def _nearest_large(grid_labels: np.ndarray, i: int, near: tuple[np.ndarray, np.ndarray] | None) -> int | None:
+    """The large goal instance nearest to instance ``i`` on the grid (``near`` from
+    ``_nearest_large_map``), if it lies within ``GOAL_FRAGMENT_REACH`` cells; else None."""
+    if near is None:
+        return None
+    dist, owner = near
     cells = np.flatnonzero(grid_labels.ravel() == i)
     if not len(cells):
         return None
     k = cells[np.argmin(dist.ravel()[cells])]
-    if dist.ravel()[k] > GOAL_FRAGMENT_REACH:
-        return None
-    return int(grid_labels[rows.ravel()[k], cols.ravel()[k]])
+    return None if dist.ravel()[k] > GOAL_FRAGMENT_REACH else int(owner.ravel()[k])
 
 
 def absorb_goal_fragments(
@@ -222,6 +237,7 @@ def absorb_goal_fragments(
     image_labels, grid_labels = image_labels.copy(), grid_labels.copy()
     ids, counts = np.unique(grid_labels[grid_labels >= 0], return_counts=True)
     large = np.isin(grid_labels, ids[(counts >= GOAL_FRAGMENT_CELLS) & ~np.isin(ids, fragments)])
+    large_map = _nearest_large_map(grid_labels, large)  # large cells are never relabelled below
     for f in fragments:
         piece = image_labels == f
         ring = ndimage.binary_dilation(piece, iterations=FRAGMENT_RING_PX) & ~piece
@@ -230,7 +246,7 @@ def absorb_goal_fragments(
         if len(near):
             to = int(np.bincount(near).argmax())
         else:
-            nearest = _nearest_large(grid_labels, f, large)
+            nearest = _nearest_large(grid_labels, f, large_map)
             to = -1 if nearest is None else nearest
         image_labels[piece] = to
         grid_labels[grid_labels == f] = to
