@@ -22,6 +22,7 @@ from scipy.optimize import linear_sum_assignment
 from declutter.agents.base import Observation
 from declutter.perception.base import Matcher
 from declutter.perception.matching.crops import TopDownScene, object_crop, top_down
+from declutter.perception.matching.extents import extent_penalties
 from declutter.perception.matching.modeling import MatchNet
 from declutter.perception.matching.rotation import estimate_rotation
 from declutter.perception.matching.tracking import TrackingConfig, inherited_pairings, overlaps
@@ -35,6 +36,19 @@ class MatcherConfig:
     template_weight: float = 1.0
     template_points: int = 250
     template_step_deg: int = 10
+    # Sizes no resting pose changes (``extents``): a pairing whose sorted 3D extents differ by
+    # more than ``extent_tolerance`` (largest log ratio; 0.2 is 22 %) loses ``extent_weight`` per
+    # unit beyond it, at most ``extent_cap``: enough that a plum no longer takes a soup can's
+    # goal (0.88 by its look), not so much that a goal object the segmenter cut in two loses its
+    # whole self (a hammer's head and handle). Chosen on train objects; ``tools/toppled_matching.py``
+    # measures it (each object knocked onto its side with chance 0.3 in 60
+    # rot-sel scenes, 0.2 in 20 rot-clutter-sel ones): wrong-object pairings 22 -> 9, goals given
+    # their own object 90.0 -> 89.7 %. On test objects, the same plus 60 rot-sel scenes with none
+    # knocked over (seed 1): 40 -> 14 and 92.4 -> 93.3 %.
+    extent_weight: float = 2.0
+    extent_tolerance: float = 0.2
+    extent_top_share: float = 0.5
+    extent_cap: float = 0.6
     # A goal instance this much larger than what is paired with it may be two touching objects
     # the segmenter merged: a current object left over pairs with it too, if it fits in the
     # rest (``merge_room`` of its own area) and is this similar (well above ``min_similarity``).
@@ -169,6 +183,7 @@ class LearnedMatcher(Matcher):
                         cur, c_ids[k], goal_scene, g_ids[r], c.template_points, c.template_step_deg
                     )
                     similarity[r, k] += c.template_weight * score
+        similarity -= self._extent_penalties(goal_scene, g_ids, cur, c_ids)
         if len(g_ids) and len(c_ids):
             scored = similarity + self._still_prior(cur.labels, g_ids, c_ids)
             self._inherit(scored, similarity, cur, goal_scene, g_ids, c_ids)
@@ -179,6 +194,12 @@ class LearnedMatcher(Matcher):
             self._pair_into_merged_goals(out, scored, cur, goal_scene, g_ids, c_ids)
         self.last = {"current": cur, "goal": goal_scene, "similarity": similarity, "goal_ids": g_ids, "ids": c_ids}
         return out
+
+    def _extent_penalties(self, goal_scene, g_ids, cur, c_ids) -> np.ndarray:
+        c = self.cfg
+        return extent_penalties(
+            goal_scene, g_ids, cur, c_ids, c.extent_weight, c.extent_tolerance, c.extent_top_share, c.extent_cap
+        )
 
     def _pair_into_merged_goals(self, out, similarity, cur, goal_scene, g_ids, c_ids) -> None:
         """Pair left-over current objects with goal instances that have room for them (see
@@ -216,6 +237,7 @@ class LearnedMatcher(Matcher):
                         scene, i, goal_scene, g, self.cfg.template_points, self.cfg.template_step_deg
                     )
                     similarity[r, k] += self.cfg.template_weight * score
+        similarity -= self._extent_penalties(goal_scene, g_ids, scene, ids)
         self.last = {
             **self.last,
             "current": scene,

@@ -1,0 +1,70 @@
+"""Sorted 3D extents of an instance from a top-down view: a size cue that no resting pose changes.
+
+MatchNet and the template score compare how an object looks from above, so an object knocked
+onto its side no longer looks like its goal: a soup can lying down scored 0.02 against its
+standing goal while a plum scored 0.88, and the plum took the can's goal (README, "Learned
+agent figures", session 20). A box, a can or a brick has the same three extents standing or
+lying; only their order in the view changes. The footprint's two principal extents and the
+height, sorted, are compared as the largest log ratio (:func:`extent_mismatch`).
+
+Only the instance's upper cells (``top_share`` of its height or more) make the footprint: the
+learned mask reaches a little past a tall object's silhouette, and those table cells, projected
+down the camera ray, stretched a standing can's footprint from 6.6 to 12 cm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from declutter.perception.matching.crops import TopDownScene
+from declutter.simulation.heightmap import WorkspaceConfig
+
+MIN_CELLS = 5
+
+
+def sorted_extents(scene: TopDownScene, i: int, top_share: float = 0.5, cell: float | None = None) -> np.ndarray | None:
+    """(3,) metres, ascending: the footprint's extents along its principal axes (2nd to 98th
+    percentile) and the height (95th percentile); None for an instance under ``MIN_CELLS``."""
+    cell = WorkspaceConfig().pixel_size if cell is None else cell
+    cells = scene.instance_cells(i)
+    if len(cells) < MIN_CELLS:
+        return None
+    h = scene.height[cells[:, 0], cells[:, 1]]
+    top = float(np.percentile(h, 95))
+    upper = cells[h > top_share * top].astype(np.float64)
+    if len(upper) < MIN_CELLS:
+        upper = cells.astype(np.float64)
+    centred = upper - upper.mean(axis=0)
+    _, axes = np.linalg.eigh(centred.T @ centred)
+    along = centred @ axes
+    spans = (np.percentile(along, 98, axis=0) - np.percentile(along, 2, axis=0) + 1.0) * cell
+    return np.sort(np.array([spans[0], spans[1], max(top, cell)]))
+
+
+def extent_mismatch(a: np.ndarray | None, b: np.ndarray | None) -> float:
+    """Largest |log ratio| of two sorted extents; 0 where either is unknown."""
+    if a is None or b is None:
+        return 0.0
+    return float(np.abs(np.log(a / b)).max())
+
+
+def extent_penalties(
+    goal: TopDownScene,
+    g_ids: list[int],
+    current: TopDownScene,
+    c_ids: list[int],
+    weight: float,
+    tolerance: float,
+    top_share: float,
+    cap: float = np.inf,
+) -> np.ndarray:
+    """(goals, instances) ``min(cap, weight * max(0, mismatch - tolerance))``."""
+    out = np.zeros((len(g_ids), len(c_ids)), dtype=np.float32)
+    if not weight or not len(g_ids) or not len(c_ids):
+        return out
+    eg = [sorted_extents(goal, g, top_share) for g in g_ids]
+    ec = [sorted_extents(current, i, top_share) for i in c_ids]
+    for r, a in enumerate(eg):
+        for k, b in enumerate(ec):
+            out[r, k] = min(cap, weight * max(0.0, extent_mismatch(a, b) - tolerance))
+    return out
