@@ -258,3 +258,37 @@ def test_an_unreachable_grasp_is_remembered_even_over_an_object_too_low_to_stand
     memory.grasped(7, grasp, standing)
     assert memory.update(flat, holding=False)  # something stood there and left with the hand: it held
     assert not memory.failed
+
+
+def test_keep_clear_keeps_the_hand_off_the_bin_wall_beyond_the_heightmap():
+    # rot-sel episode 14: a spoon at the workspace's +y edge, the bin's near wall 3.4 cm past
+    # it, where the heightmap cannot show it; grasps closing along y brought the hand onto it.
+    from declutter.simulation.world import BinConfig
+
+    color = np.full((256, 256, 3), 90, np.uint8)
+    height = np.zeros((256, 256), np.float32)
+    height[120:136, 236:252] = 0.03  # the target, its far side 8 mm from the +y edge
+    mask = height > 0.01
+    q = torch.zeros(2, TINY.rotations, 128, 128)
+    q[1, 0] = 1.0  # closing along x
+    q[1, 4] = 2.0  # closing along y: preferred, fingers and hand over the wall
+    net = PushGraspNet(TINY)
+    walls = PushGraspPolicy(net)
+    assert len(walls.obstacles) and np.allclose(walls.obstacles[:, 2], BinConfig().wall_height)
+    assert walls.decide(color, height, mask, q=q, keep_clear=True).rotation == 0
+    blind = PushGraspPolicy(net, obstacles=np.zeros((0, 3)))
+    assert blind.decide(color, height, mask, q=q, keep_clear=True).rotation == 4
+
+
+def test_bin_wall_points_line_the_walls_tops():
+    from declutter.simulation.world import BinConfig
+
+    b = BinConfig()
+    pts = b.wall_points(spacing=0.01)
+    (x0, x1), (y0, y1) = b.outer_bounds
+    assert pts[:, 0].min() >= x0 - 1e-9 and pts[:, 0].max() <= x1 + 1e-9
+    assert pts[:, 1].min() >= y0 - 1e-9 and pts[:, 1].max() <= y1 + 1e-9
+    inside = (np.abs(pts[:, 0] - b.center[0]) < b.inner_size[0] / 2) & (
+        np.abs(pts[:, 1] - b.center[1]) < b.inner_size[1] / 2
+    )
+    assert not inside.any()  # on the walls, none over the tray's floor

@@ -39,6 +39,24 @@ class BinConfig:
         half = np.asarray(self.inner_size) / 2 + self.wall_thickness
         return np.stack([np.asarray(self.center) - half, np.asarray(self.center) + half], axis=1)
 
+    def wall_points(self, spacing: float = 0.005) -> np.ndarray:
+        """(N, 3) world points on the tops of the four walls, ``spacing`` apart: the tray is part
+        of the robot's fixed setup, as the table is, so a gripper check may know where it stands
+        (it lies off the workspace's heightmap, which cannot show it)."""
+        (x0, x1), (y0, y1) = self.outer_bounds
+        t = self.wall_thickness
+        out = []
+        for off in (spacing / 2, t - spacing / 2):  # both faces of each wall
+            xs = np.arange(x0, x1 + 1e-9, spacing)
+            ys = np.arange(y0, y1 + 1e-9, spacing)
+            out += [
+                np.stack([xs, np.full_like(xs, y), np.full_like(xs, self.wall_height)], 1) for y in (y0 + off, y1 - off)
+            ]
+            out += [
+                np.stack([np.full_like(ys, x), ys, np.full_like(ys, self.wall_height)], 1) for x in (x0 + off, x1 - off)
+            ]
+        return np.concatenate(out)
+
 
 @dataclass(frozen=True)
 class WorldConfig:

@@ -22,6 +22,7 @@ from declutter.simulation.gripper import FINGER_INNER, gripper_hits
 from declutter.simulation.heightmap import WorkspaceConfig
 from declutter.simulation.primitives import PUSH_LENGTH, grasp_height_for_top, grasp_target_z, push_path
 from declutter.simulation.robot import FINGERTIP_BELOW_TARGET
+from declutter.simulation.world import BinConfig
 
 PUSH_START_MAX_HEIGHT = 0.012  # m: a push starts on bare table (fingers lowered to ~1 cm)
 PUSH_REACH = 0.10  # m: pushes start within this distance of the target
@@ -143,8 +144,15 @@ def action_masks(
 class PushGraspPolicy:
     """A :class:`PushGraspNet` plus the masks and the pixel-to-world geometry it acts through."""
 
-    def __init__(self, net: PushGraspNet, workspace: WorkspaceConfig | None = None):
+    def __init__(
+        self, net: PushGraspNet, workspace: WorkspaceConfig | None = None, obstacles: np.ndarray | None = None
+    ):
         self.net = net.eval()
+        # Fixed obstacles off the heightmap for ``keep_clear`` (N, 3): the bin's walls. A spoon at
+        # the workspace's +y edge, 3.4 cm from the near wall, failed 37 grasps in a row
+        # (rot-sel episode 14); by this check 36 of those grasps brought the fingers or the hand
+        # over the 9 cm wall, where the lowered hand stops 5.2 cm up (README, session 20).
+        self.obstacles = BinConfig().wall_points() if obstacles is None else obstacles
         self.cfg = net.config
         self._centre: np.ndarray | None = None  # this decision's target cells, if grasps are centred
         self._failed: list[tuple[float, float, float]] = []  # this decision's grasps not to repeat
@@ -234,6 +242,7 @@ class PushGraspPolicy:
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
             if points is None:
                 points = standing_points(height, self._ws, d.x, d.y, radius=0.35, exclude=mask)
+                points = np.concatenate([points, self.obstacles]) if len(self.obstacles) else points
             if not self._repeats(d) and not self._hits(points, d) and not self._too_wide(d):
                 return d
         head, rot, row, col = (int(v) for v in best)
