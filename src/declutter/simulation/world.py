@@ -26,8 +26,8 @@ class BinConfig:
     # let 9 of 150 over its walls, in 7 of the 10 trials (the oracle agent's clutter failures);
     # this one let 2 of 150, in 2 trials (both just past the wall, within the camera's view of
     # the workspace). Moved 2 cm away from the workspace, it let 6 over, 3 out of reach.
-    # Open question (README, session 20): over a grasp across the workspace's +y edge the hand
-    # stops 5.2 cm up over a 9 cm wall, 3.2 cm up over a 7 cm one.
+    # Over a grasp across the workspace's +y edge the hand stops 5.2 cm up over a 9 cm wall,
+    # 3.2 cm up over a 7 cm one; the learned grasper keeps its hand off the walls (``wall_points``).
     center: tuple[float, float] = (0.44, 0.45)
     inner_size: tuple[float, float] = (0.40, 0.30)
     wall_height: float = 0.09
