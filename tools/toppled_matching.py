@@ -133,7 +133,7 @@ def main() -> None:
     ap.add_argument("--topple", type=float, default=0.3)
     ap.add_argument("--objects", default="train")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--extent-weight", type=float, nargs="+", default=[0.0, MatcherConfig().extent_weight])
+    ap.add_argument("--extent-weight", type=float, nargs="+", default=[0.0, 2.0])
     ap.add_argument("--cache", type=Path, default=Path("runs/toppled_matching"))
     args = ap.parse_args()
     if not 0.0 <= args.topple <= 1.0:

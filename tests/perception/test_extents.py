@@ -79,9 +79,9 @@ def test_the_matcher_takes_its_penalty_settings_from_its_config():
     current = _scene([(4, _disc((40, 120), 0.025), 0.05)])
     matcher = LearnedMatcher.__new__(LearnedMatcher)
     for cfg, expect in (
-        (MatcherConfig(), 0.6),
-        (MatcherConfig(extent_cap=0.3), 0.3),
-        (MatcherConfig(extent_weight=0), 0.0),
+        (MatcherConfig(extent_weight=2.0), 0.6),
+        (MatcherConfig(extent_weight=2.0, extent_cap=0.3), 0.3),
+        (MatcherConfig(), 0.0),  # off by default
     ):
         matcher.cfg = cfg
         assert matcher._extent_penalties(goal, [0], current, [4])[0, 0] == np.float32(expect)

@@ -44,8 +44,14 @@ class MatcherConfig:
     # measures it (each object knocked onto its side with chance 0.3 in 60
     # rot-sel scenes, 0.2 in 20 rot-clutter-sel ones): wrong-object pairings 22 -> 9, goals given
     # their own object 90.0 -> 89.7 %. On test objects, the same plus 60 rot-sel scenes with none
-    # knocked over (seed 1): 40 -> 14 and 92.4 -> 93.3 %.
-    extent_weight: float = 2.0
+    # knocked over (seed 1): 40 -> 14 and 92.4 -> 93.3 %. Off by default (0): in episodes it
+    # did not pay. With 2.0, on the first 30 episodes of each (``results/learned-experiments/
+    # s21-69c9d4e/``): rot-clutter-sel 16 completed against 17 (the soup can in the bin in 6
+    # failed episodes against 11), rot-swap-clutter-sel 12 against 17, rot-sel 29 against 30,
+    # rot 29 against 29. Three of the lost episodes ended with a thin target (spoon,
+    # screwdriver) in the bin; the segmenter cuts those in pieces, whose extents are not the
+    # goal's (not traced further).
+    extent_weight: float = 0.0
     extent_tolerance: float = 0.2
     extent_top_share: float = 0.5
     extent_cap: float = 0.6
