@@ -4,7 +4,8 @@ their side: the measurement behind ``MatcherConfig.extent_*`` (the sorted-extent
 Scenes are sampled like the benchmark's; in the start scene each object is knocked onto its
 side with probability ``--topple`` and settles there. Both images are segmented by the learned
 segmenter and matched by the learned matcher, once per ``--extent-weight``. The simulator's
-masks only score the result (which object each instance is), as in ``eval-perception``:
+masks only score the result: an instance is the object holding 60 % of its top-down cells (a
+piece of an object counts as that object, unlike ``eval-perception``'s IoU >= 0.5 cover):
 
 * ``own_object``: share of goal instances paired with an instance of their own model;
 * ``wrong_object``: pairings of a goal with an instance of another model (a non-target plum

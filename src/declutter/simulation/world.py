@@ -44,18 +44,13 @@ class BinConfig:
         of the robot's fixed setup, as the table is, so a gripper check may know where it stands
         (it lies off the workspace's heightmap, which cannot show it)."""
         (x0, x1), (y0, y1) = self.outer_bounds
-        t = self.wall_thickness
+        xs, ys = np.arange(x0, x1 + 1e-9, spacing), np.arange(y0, y1 + 1e-9, spacing)
         out = []
-        for off in (spacing / 2, t - spacing / 2):  # both faces of each wall
-            xs = np.arange(x0, x1 + 1e-9, spacing)
-            ys = np.arange(y0, y1 + 1e-9, spacing)
-            out += [
-                np.stack([xs, np.full_like(xs, y), np.full_like(xs, self.wall_height)], 1) for y in (y0 + off, y1 - off)
-            ]
-            out += [
-                np.stack([np.full_like(ys, x), ys, np.full_like(ys, self.wall_height)], 1) for x in (x0 + off, x1 - off)
-            ]
-        return np.concatenate(out)
+        for off in (spacing / 2, self.wall_thickness - spacing / 2):  # both faces of each wall
+            out += [np.stack([xs, np.full_like(xs, y)], 1) for y in (y0 + off, y1 - off)]
+            out += [np.stack([np.full_like(ys, x), ys], 1) for x in (x0 + off, x1 - off)]
+        xy = np.concatenate(out)
+        return np.concatenate([xy, np.full((len(xy), 1), self.wall_height)], axis=1)
 
 
 @dataclass(frozen=True)
