@@ -85,3 +85,19 @@ def test_the_matcher_takes_its_penalty_settings_from_its_config():
     ):
         matcher.cfg = cfg
         assert matcher._extent_penalties(goal, [0], current, [4])[0, 0] == np.float32(expect)
+
+
+def test_a_piece_of_a_long_object_is_judged_by_its_width_and_height_only():
+    # A spoon's goal, 16 x 4 cm; the segmenter cut the spoon now, and one piece is 7 cm long.
+    goal = _scene([(0, _rect((80, 80), 0.16, 0.04, 0.0), 0.02)])
+    current = _scene([(1, _rect((40, 40), 0.07, 0.04, 0.3), 0.02), (2, _disc((110, 110), 0.025), 0.05)])
+    args = dict(weight=2.0, tolerance=0.2, top_share=0.5, cap=0.6)
+    whole = extent_penalties(goal, [0], current, [1, 2], **args)
+    piece = extent_penalties(goal, [0], current, [1, 2], **args, max_elongation=2.2)
+    assert whole[0, 0] > 0.5  # log(16 / 7): the piece lost its own goal
+    assert piece[0, 0] == 0.0
+    assert piece[0, 1] > 0.5  # a plum is 5 cm wide and tall against the spoon's 4 and 2
+    # Two compact objects are compared on all three extents, as before.
+    can = _scene([(0, _disc((40, 40), 0.033), 0.10)])
+    plum = _scene([(2, _disc((110, 110), 0.025), 0.05)])
+    assert extent_penalties(can, [0], plum, [2], **args, max_elongation=2.2)[0, 0] == np.float32(0.6)

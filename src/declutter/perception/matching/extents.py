@@ -48,6 +48,12 @@ def extent_mismatch(a: np.ndarray | None, b: np.ndarray | None) -> float:
     return float(np.abs(np.log(a / b)).max())
 
 
+def elongated(e: np.ndarray | None, ratio: float) -> bool:
+    """Whether sorted extents ``e`` are longer than ``ratio`` times their middle one: a spoon or a
+    screwdriver, which the segmenter often cuts in pieces whose extents are not the whole's."""
+    return e is not None and float(e[2]) > ratio * float(e[1])
+
+
 def extent_penalties(
     goal: TopDownScene,
     g_ids: list[int],
@@ -57,8 +63,11 @@ def extent_penalties(
     tolerance: float,
     top_share: float,
     cap: float = np.inf,
+    max_elongation: float = np.inf,
 ) -> np.ndarray:
-    """(goals, instances) ``min(cap, weight * max(0, mismatch - tolerance))``."""
+    """(goals, instances) ``min(cap, weight * max(0, mismatch - tolerance))``; for a pair with an
+    instance longer than ``max_elongation`` times its middle extent (see :func:`elongated`),
+    the mismatch of the two smaller extents only."""
     out = np.zeros((len(g_ids), len(c_ids)), dtype=np.float32)
     if not weight or not len(g_ids) or not len(c_ids):
         return out
@@ -66,5 +75,8 @@ def extent_penalties(
     ec = [sorted_extents(current, i, top_share) for i in c_ids]
     for r, a in enumerate(eg):
         for k, b in enumerate(ec):
-            out[r, k] = min(cap, weight * max(0.0, extent_mismatch(a, b) - tolerance))
+            # A long object may be a piece of itself: only its width and height tell.
+            piece = elongated(a, max_elongation) or elongated(b, max_elongation)
+            m = extent_mismatch(a[:2], b[:2]) if piece else extent_mismatch(a, b)
+            out[r, k] = min(cap, weight * max(0.0, m - tolerance))
     return out

@@ -55,6 +55,13 @@ class MatcherConfig:
     extent_tolerance: float = 0.2
     extent_top_share: float = 0.5
     extent_cap: float = 0.6
+    # An instance longer than this times its middle extent may be a piece of a long object
+    # (the segmenter cuts spoons and screwdrivers), so only width and height are compared; a
+    # compact one, perhaps toppled, is compared on all three. Session 22, tools/toppled_matching.py
+    # with weight 2: wrong-object pairings (train clutter, train rot-sel) 9, 0 with all three
+    # extents, 13, 0 with this at 2.2; on test 8, 5 -> 6, 6, goals given their own object
+    # 93.4, 90.7 -> 94.6, 92.1 %. Off (inf) by default, as the penalty is.
+    extent_max_elongation: float = float("inf")
     # A goal instance this much larger than what is paired with it may be two touching objects
     # the segmenter merged: a current object left over pairs with it too, if it fits in the
     # rest (``merge_room`` of its own area) and is this similar (well above ``min_similarity``).
@@ -204,7 +211,15 @@ class LearnedMatcher(Matcher):
     def _extent_penalties(self, goal_scene, g_ids, cur, c_ids) -> np.ndarray:
         c = self.cfg
         return extent_penalties(
-            goal_scene, g_ids, cur, c_ids, c.extent_weight, c.extent_tolerance, c.extent_top_share, c.extent_cap
+            goal_scene,
+            g_ids,
+            cur,
+            c_ids,
+            c.extent_weight,
+            c.extent_tolerance,
+            c.extent_top_share,
+            c.extent_cap,
+            c.extent_max_elongation,
         )
 
     def _pair_into_merged_goals(self, out, similarity, cur, goal_scene, g_ids, c_ids) -> None:
