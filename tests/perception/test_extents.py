@@ -101,3 +101,10 @@ def test_a_piece_of_a_long_object_is_judged_by_its_width_and_height_only():
     can = _scene([(0, _disc((40, 40), 0.033), 0.10)])
     plum = _scene([(2, _disc((110, 110), 0.025), 0.05)])
     assert extent_penalties(can, [0], plum, [2], **args, max_elongation=2.2)[0, 0] == np.float32(0.6)
+
+
+def test_a_tiny_instance_beside_a_long_one_costs_nothing():
+    goal = _scene([(0, _rect((80, 80), 0.16, 0.04, 0.0), 0.02)])
+    current = _scene([(1, _disc((40, 40), 0.0019), 0.02)])  # no extents (under MIN_CELLS)
+    pen = extent_penalties(goal, [0], current, [1], 2.0, 0.2, 0.5, 0.6, max_elongation=2.2)
+    assert pen[0, 0] == 0.0

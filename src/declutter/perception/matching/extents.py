@@ -77,6 +77,6 @@ def extent_penalties(
         for k, b in enumerate(ec):
             # A long object may be a piece of itself: only its width and height tell.
             piece = elongated(a, max_elongation) or elongated(b, max_elongation)
-            m = extent_mismatch(a[:2], b[:2]) if piece else extent_mismatch(a, b)
+            m = extent_mismatch(a[:2], b[:2]) if piece and a is not None and b is not None else extent_mismatch(a, b)
             out[r, k] = min(cap, weight * max(0.0, m - tolerance))
     return out
