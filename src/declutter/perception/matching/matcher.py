@@ -60,7 +60,10 @@ class MatcherConfig:
     # compact one, perhaps toppled, is compared on all three. Session 22, tools/toppled_matching.py
     # with weight 2: wrong-object pairings (train clutter, train rot-sel) 9, 0 with all three
     # extents, 13, 0 with this at 2.2; on test 8, 5 -> 6, 6, goals given their own object
-    # 93.4, 90.7 -> 94.6, 92.1 %. Off (inf) by default, as the penalty is.
+    # 93.4, 90.7 -> 94.6, 92.1 %. Off (inf) by default, as the penalty is: with both on, the
+    # first 30 rot-clutter-sel episodes completed 14 against 12, but as many failed ones ended
+    # with the target soup can in the bin (8), and more with a spoon or screwdriver there (5
+    # against 3); rot-sel 30 against 30 (results/learned-experiments/s22-extent-pieces/).
     extent_max_elongation: float = float("inf")
     # A goal instance this much larger than what is paired with it may be two touching objects
     # the segmenter merged: a current object left over pairs with it too, if it fits in the
