@@ -2,7 +2,7 @@ import numpy as np
 
 from declutter.perception.matching.crops import TopDownScene
 from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
-from declutter.perception.matching.tracking import TrackingConfig, inherited_pairings, overlaps
+from declutter.perception.matching.tracking import TrackingConfig, inherited_pairings, overlaps, reidentified
 
 CFG = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5)
 
@@ -96,6 +96,7 @@ def _matcher() -> LearnedMatcher:
     matcher = LearnedMatcher.__new__(LearnedMatcher)
     matcher.cfg = MatcherConfig(still_iou=0.5, still_bonus=0.5, tracking=CFG)
     matcher._goal, matcher.last, matcher._inherited, matcher._previous = ("goal", None, None), {}, {}, None
+    matcher._previous_looks, matcher._looks_now = {}, {}
     return matcher
 
 
@@ -123,3 +124,41 @@ def test_the_matcher_keeps_a_knocked_objects_pairing_frame_after_frame():
     scored = np.array([[-0.26, 0.69]])
     off._inherit(scored, scored.copy(), TopDownScene(z, z, now), goal_scene, [7], [5, 6])
     assert scored.tolist() == [[-0.26, 0.69]]
+
+
+def test_an_object_dropped_on_a_knocked_objects_goal_is_recognised_by_its_look():
+    # rot-clutter-sel episode 26: the can (0) stood on its goal; the plum (1), carried to the
+    # bin, fell on it. The plum lies half on the can's goal now (5), the can on its side beside it (6).
+    goal = grid((7, (5, 5, 8, 8)))
+    before = grid((0, (5, 5, 8, 8)), (1, (40, 40, 8, 8)))
+    now = grid((5, (5, 9, 8, 8)), (6, (20, 5, 6, 10)))
+    paired, claims = {0: 7, 1: None}, {0: 1.6}
+    appearance = {(5, 0): 0.82, (5, 1): 1.0, (6, 0): -0.3, (6, 1): -0.4}
+    by_look = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=0.8)
+    assert reidentified([5, 6], [0, 1], appearance, 0.8) == {5: 1}
+    assert reidentified([5, 6], [0, 1], appearance, None) == {}
+    for plum_look, without in ((0.9, {(7, 5): 1.6}), (1.2, {})):
+        looks = {7: {5: plum_look, 6: -0.2}}
+        # Without looks: the new instance on the goal is the can's successor, or the goal
+        # still sees its object in the plum; with them, the plum is the plum and the can is left.
+        assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, CFG, appearance) == without
+        assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, by_look) == without
+        assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, by_look, appearance) == {(7, 6): 1.6}
+
+
+def test_the_matcher_keeps_descriptors_for_tracking_by_look_only_when_asked():
+    rng = np.random.default_rng(0)
+    labels = grid((0, (5, 5, 8, 8)), (1, (40, 40, 8, 8)))
+    scene = TopDownScene(rng.integers(0, 255, (64, 64, 3)).astype(np.uint8), (labels >= 0) * 0.05, labels)
+    on = LearnedMatcher(config=MatcherConfig(tracking=TrackingConfig(same_look=0.8)))
+    on.last = {"current": scene}
+    on.observe_pairing(labels, {0: None, 1: None})
+    assert sorted(on._previous_looks) == [0, 1]
+    on._looks_now = dict(zip(*on.describe(scene)))
+    look = on._appearance()
+    assert set(look) == {(i, j) for i in (0, 1) for j in (0, 1)}
+    assert look[(0, 0)] > 0.99  # unit descriptors: the same crop scores 1
+    off = LearnedMatcher()
+    off.last = {"current": scene}
+    off.observe_pairing(labels, {0: None, 1: None})
+    assert off._previous_looks == {} and off._appearance() is None

@@ -95,11 +95,14 @@ class LearnedMatcher(Matcher):
         self.last: dict = {}
         # The last frame's (goal key, top-down labels, pairing, {paired instance: its similarity to its goal}).
         self._previous: tuple | None = None
+        self._previous_looks: dict[int, np.ndarray] = {}  # the last pairing's descriptors (same_look)
+        self._looks_now: dict[int, np.ndarray] = {}
         self._inherited: dict[tuple[int, int], float] = {}  # this frame's (goal, instance): similarity passed on
 
     def reset(self, ground_truth=None) -> None:
         self._goal = (None, None, None)
         self._previous = None
+        self._previous_looks, self._looks_now = {}, {}
         self._inherited = {}
 
     def observe_pairing(self, labels: np.ndarray, match: dict[int, int | None]) -> None:
@@ -122,6 +125,24 @@ class LearnedMatcher(Matcher):
             if look is not None:
                 claims[i] = look
         self._previous = (self._goal[0], labels.copy(), dict(match), claims)
+        self._previous_looks = self._descriptors(labels)
+
+    def _descriptors(self, labels: np.ndarray) -> dict[int, np.ndarray]:
+        """{instance: MatchNet descriptor} of ``labels`` over the last frame's maps, for tracking
+        by look (``TrackingConfig.same_look``); empty when that is off."""
+        cur = self.last.get("current")
+        t = self.cfg.tracking
+        if t is None or t.same_look is None or cur is None or cur.labels.shape != labels.shape:
+            return {}
+        ids, desc = self.describe(TopDownScene(cur.colour, cur.height, labels))
+        return dict(zip(ids, desc))
+
+    def _appearance(self) -> dict[tuple[int, int], float] | None:
+        """{(instance now, instance at the last pairing): descriptor score}, or None."""
+        before, now = self._previous_looks, self._looks_now
+        if not before or not now:
+            return None
+        return {(i, j): float(a @ b) for i, a in now.items() for j, b in before.items()}
 
     def _same_episode(self, labels: np.ndarray) -> bool:
         prev = self._previous
@@ -154,7 +175,15 @@ class LearnedMatcher(Matcher):
         _, before, paired, claims = self._previous
         looks = {g: {i: float(similarity[r, k]) for k, i in enumerate(c_ids)} for r, g in enumerate(g_ids)}
         found = inherited_pairings(
-            cur.labels, before, paired, claims, looks, goal_scene.labels, self.cfg.still_iou, self.cfg.tracking
+            cur.labels,
+            before,
+            paired,
+            claims,
+            looks,
+            goal_scene.labels,
+            self.cfg.still_iou,
+            self.cfg.tracking,
+            self._appearance(),
         )
         col, row = {i: k for k, i in enumerate(c_ids)}, {g: r for r, g in enumerate(g_ids)}
         for (g, i), look in found.items():
@@ -189,6 +218,7 @@ class LearnedMatcher(Matcher):
         self._inherited = {}
         goal_scene, (g_ids, g_desc) = self._goal_scene(obs, goal)
         c_ids, c_desc = self.describe(cur)
+        self._looks_now = dict(zip(c_ids, c_desc))
         out: dict[int, int | None] = {int(i): None for i in np.unique(current) if i >= 0}
         similarity = g_desc @ c_desc.T
         c = self.cfg

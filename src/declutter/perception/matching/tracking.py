@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,13 @@ class TrackingConfig:
     # merged instance took the spoon's goal, so the plum's spilled nothing, a screwdriver took the
     # plum's goal, and the episode was lost (rot episode 23).
     merged_share: float = 0.8
+    # Re-identify by look (MatchNet descriptors, last frame against this one): a new instance
+    # whose descriptor scores at least this against one that went missing, in the one-to-one
+    # assignment of the two sets, is that object, and no one else's successor. None: off.
+    # A plum dropped on the soup can's goal knocked the can over, and as the new instance on
+    # the goal took its pairing; the plum scored 1.0 against itself a frame before, the lying
+    # can -0.3 against the standing one (rot-clutter-sel episode 26, session 22).
+    same_look: float | None = None
 
 
 def _joint_counts(labels: np.ndarray, before: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
@@ -60,6 +68,7 @@ def inherited_pairings(
     goal_labels: np.ndarray,
     still_iou: float,
     cfg: TrackingConfig,
+    appearance: dict[tuple[int, int], float] | None = None,
 ) -> dict[tuple[int, int], float]:
     """{(goal, instance now): similarity} for goals that lost sight of an object of theirs.
 
@@ -74,6 +83,11 @@ def inherited_pairings(
     ``cfg.radius_cells`` that lies on no other goal (knocked), else the only new instance if
     it was the only one to go (carried to a buffer). An object merged where it lay with one
     put on its goal beside it (``cfg.merged_share``) passes nothing on.
+
+    ``appearance``: {(instance now, instance before): descriptor score}; with
+    ``cfg.same_look``, new instances re-identified as objects that went missing
+    (:func:`reidentified`) are those objects: they are no other object's successor, and they
+    do not count as the goal still seeing its object.
     """
     iou = overlaps(labels, before)
     merged = _merged_into(labels, before, cfg.merged_share)
@@ -81,21 +95,43 @@ def inherited_pairings(
     stayed, kept = {i for i, _ in still}, {j for _, j in still}
     new = [int(i) for i in np.unique(labels[labels >= 0]) if int(i) not in stayed]
     gone = [int(j) for j in np.unique(before[before >= 0]) if int(j) not in kept]
+    known = reidentified(new, gone, appearance, cfg.same_look)
     out: dict[tuple[int, int], float] = {}
     for j, g in paired.items():
         if g is None or j not in claims or g not in looks:
             continue
         partners = {i for i, k in still if k != j and paired.get(k) == g}
-        seen = [v for i, v in looks[g].items() if i not in partners]
+        others = {i for i, k in known.items() if k != j}  # new instances that are other objects
+        seen = [v for i, v in looks[g].items() if i not in partners and i not in others]
         if seen and max(seen) >= claims[j] - cfg.drop:
             continue
         if j in merged and _beside_a_placed_one(labels, before, j, merged[j], g, goal_labels):
             continue
         same = [(iou[(i, k)], i) for i, k in still if k == j]
-        succ = max(same)[1] if same else _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg)
+        itself = [i for i, k in known.items() if k == j]
+        if same:
+            succ = max(same)[1]
+        elif itself:
+            succ = itself[0]
+        else:
+            left_new = [i for i in new if i not in others]
+            left_gone = [k for k in gone if k == j or k not in known.values()]
+            succ = _moved_successor(labels, before, j, g, left_new, left_gone, goal_labels, cfg)
         if succ is not None:
             out[(g, succ)] = max(out.get((g, succ), -np.inf), claims[j])
     return out
+
+
+def reidentified(
+    new: list[int], gone: list[int], appearance: dict[tuple[int, int], float] | None, same_look: float | None
+) -> dict[int, int]:
+    """{new instance: instance before} for the pairs of the one-to-one assignment of new
+    instances to those that went missing, by descriptor score, that score ``same_look`` or more."""
+    if same_look is None or not appearance or not new or not gone:
+        return {}
+    score = np.array([[appearance.get((i, j), -np.inf) for j in gone] for i in new])
+    rows, cols = linear_sum_assignment(-np.where(np.isfinite(score), score, -1e6))
+    return {new[r]: gone[c] for r, c in zip(rows, cols) if score[r, c] >= same_look}
 
 
 def _merged_into(labels: np.ndarray, before: np.ndarray, share: float) -> dict[int, int]:
