@@ -162,3 +162,15 @@ def test_the_matcher_keeps_descriptors_for_tracking_by_look_only_when_asked():
     off.last = {"current": scene}
     off.observe_pairing(labels, {0: None, 1: None})
     assert off._previous_looks == {} and off._appearance() is None
+
+
+def test_a_copy_placed_on_its_own_goal_does_not_hide_the_loss_when_tracking_by_look():
+    # Episode 26 again: the second soup can (2), unmoved on its own goal (8), looks like the
+    # lost can's goal (7) as well as the can did.
+    goal = grid((7, (5, 5, 8, 8)), (8, (40, 5, 8, 8)))
+    before = grid((0, (5, 5, 8, 8)), (2, (40, 5, 8, 8)))
+    now = grid((6, (20, 5, 6, 10)), (3, (40, 5, 8, 8)))
+    paired, claims, looks = {0: 7, 2: 8}, {0: 1.6, 2: 1.6}, {7: {3: 1.46, 6: -0.2}, 8: {3: 1.6, 6: -0.2}}
+    by_look = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=0.8)
+    assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, CFG) == {}
+    assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, by_look) == {(7, 6): 1.6}

@@ -36,7 +36,9 @@ class TrackingConfig:
     # assignment of the two sets, is that object, and no one else's successor. None: off.
     # A plum dropped on the soup can's goal knocked the can over, and as the new instance on
     # the goal took its pairing; the plum scored 1.0 against itself a frame before, the lying
-    # can -0.3 against the standing one (rot-clutter-sel episode 26, session 22).
+    # can -0.3 against the standing one (rot-clutter-sel episode 26, session 22). With it on,
+    # the goal no longer "still sees" its object in the second soup can standing on its own
+    # goal (1.46 against the lost can's 1.60), which had stopped the succession there.
     same_look: float | None = None
 
 
@@ -87,7 +89,8 @@ def inherited_pairings(
     ``appearance``: {(instance now, instance before): descriptor score}; with
     ``cfg.same_look``, new instances re-identified as objects that went missing
     (:func:`reidentified`) are those objects: they are no other object's successor, and they
-    do not count as the goal still seeing its object.
+    do not count as the goal still seeing its object; nor do unmoved instances paired with
+    another goal (a copy of the lost object's model, placed on its own goal, looks as it did).
     """
     iou = overlaps(labels, before)
     merged = _merged_into(labels, before, cfg.merged_share)
@@ -102,6 +105,8 @@ def inherited_pairings(
             continue
         partners = {i for i, k in still if k != j and paired.get(k) == g}
         others = {i for i, k in known.items() if k != j}  # new instances that are other objects
+        if cfg.same_look is not None:  # and unmoved ones paired with another goal (a copy of j's model)
+            others |= {i for i, k in still if paired.get(k) not in (None, g)}
         seen = [v for i, v in looks[g].items() if i not in partners and i not in others]
         if seen and max(seen) >= claims[j] - cfg.drop:
             continue
