@@ -63,7 +63,8 @@ class MatcherConfig:
     # 93.4, 90.7 -> 94.6, 92.1 %. Off (inf) by default, as the penalty is: with both on, the
     # first 30 rot-clutter-sel episodes completed 14 against 12, but as many failed ones ended
     # with the target soup can in the bin (8), and more with a spoon or screwdriver there (5
-    # against 3); rot-sel 30 against 30 (results/learned-experiments/s22-extent-pieces/).
+    # against 3); rot-sel 30 against 30; rot-swap-clutter-sel 4 of the first 9 against 6
+    # (results/learned-experiments/s22-extent-pieces/).
     extent_max_elongation: float = float("inf")
     # A goal instance this much larger than what is paired with it may be two touching objects
     # the segmenter merged: a current object left over pairs with it too, if it fits in the
