@@ -129,7 +129,7 @@ class LearnedMatcher(Matcher):
         self._previous_looks = self._descriptors(labels)
 
     def _descriptors(self, labels: np.ndarray) -> dict[int, np.ndarray]:
-        """{instance: MatchNet descriptor} of ``labels`` over the last frame's maps, for tracking
+        """{instance: MatchNet descriptor} of ``labels`` over the last :meth:`match`'s maps, for tracking
         by look (``TrackingConfig.same_look``); empty when that is off."""
         cur = self.last.get("current")
         t = self.cfg.tracking
