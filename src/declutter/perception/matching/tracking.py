@@ -38,7 +38,9 @@ class TrackingConfig:
     # the goal took its pairing; the plum scored 1.0 against itself a frame before, the lying
     # can -0.3 against the standing one (rot-clutter-sel episode 26, session 22). With it on,
     # the goal no longer "still sees" its object in the second soup can standing on its own
-    # goal (1.46 against the lost can's 1.60), which had stopped the succession there.
+    # goal (1.46 against the lost can's 1.60), which had stopped the succession there. At 0.8,
+    # the first 30 rot-clutter-sel episodes: 13 completed against 12 (26 gained, none lost;
+    # results/learned-experiments/s22-same-look/); other settings not run yet, so off.
     same_look: float | None = None
 
 
