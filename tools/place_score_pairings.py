@@ -22,11 +22,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from toppled_matching import owners
+from toppled_matching import matched_scene
 
-from declutter.agents.base import Observation
 from declutter.agents.placers.learned import DEFAULT_WEIGHTS
-from declutter.perception.matching.crops import TopDownScene, top_down
+from declutter.perception.matching.crops import TopDownScene
 from declutter.perception.matching.matcher import LearnedMatcher
 from declutter.policies.place.policy import NEAR_CELLS, PlacePolicy, bounding_box, current_input, grasp_point
 
@@ -63,15 +62,9 @@ def main() -> None:
     policy, matcher = PlacePolicy.from_pretrained(DEFAULT_WEIGHTS), LearnedMatcher()
     rows = []
     for f in files:
-        z = np.load(f)
-        names = {int(b): str(m) for b, m in zip(z["bodies"], z["names"])}
-        obs = Observation(z["rgb"], z["depth"], z["grgb"], z["gdepth"], z["K"], z["E"], holding=False)
-        matcher.reset()
-        pairing = matcher.match(obs, z["cl"], z["gl"])
-        cur, goal = matcher.last["current"], matcher.last["goal"]
-        who_now = owners(top_down(z["rgb"], z["depth"], z["seg"], z["K"], z["E"]), cur)
-        who_goal = owners(top_down(z["grgb"], z["gdepth"], z["gseg"], z["K"], z["E"]), goal)
-        for i, g in pairing.items():
+        m = matched_scene(f, matcher)
+        names, cur, goal, who_now, who_goal = m.names, m.current, m.goal, m.who_now, m.who_goal
+        for i, g in m.pairing.items():
             if g is None or i not in who_now or g not in who_goal:
                 continue
             region, full = place_scores(policy, goal, cur, i, g)

@@ -26,6 +26,7 @@ import json
 import math
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -94,18 +95,38 @@ def owners(truth: TopDownScene, scene: TopDownScene, purity: float = 0.6) -> dic
     return out
 
 
+@dataclass
+class MatchedScene:
+    """One cached scene matched by the learned matcher, with the simulator's owners of its
+    instances (for scoring only)."""
+
+    data: np.lib.npyio.NpzFile
+    names: dict[int, str]  # body -> model
+    pairing: dict[int, int | None]  # current instance -> goal instance
+    current: TopDownScene
+    goal: TopDownScene
+    who_now: dict[int, int]  # current instance -> body
+    who_goal: dict[int, int]  # goal instance -> body
+
+
+def matched_scene(path: Path, matcher: LearnedMatcher) -> MatchedScene:
+    z = np.load(path)
+    names = {int(b): str(m) for b, m in zip(z["bodies"], z["names"])}
+    obs = Observation(z["rgb"], z["depth"], z["grgb"], z["gdepth"], z["K"], z["E"], holding=False)
+    matcher.reset()
+    pairing = matcher.match(obs, z["cl"], z["gl"])
+    cur, goal = matcher.last["current"], matcher.last["goal"]
+    who_now = owners(top_down(z["rgb"], z["depth"], z["seg"], z["K"], z["E"]), cur)
+    who_goal = owners(top_down(z["grgb"], z["gdepth"], z["gseg"], z["K"], z["E"]), goal)
+    return MatchedScene(z, names, pairing, cur, goal, who_now, who_goal)
+
+
 def score(files: list[Path], matcher: LearnedMatcher) -> dict:
     goals = own = wrong = toppled = toppled_own = 0
     for f in files:
-        z = np.load(f)
-        names = {int(b): str(m) for b, m in zip(z["bodies"], z["names"])}
-        tilt = {int(b): float(t) for b, t in zip(z["bodies"], z["tilt"])}
-        obs = Observation(z["rgb"], z["depth"], z["grgb"], z["gdepth"], z["K"], z["E"], holding=False)
-        matcher.reset()
-        pairing = matcher.match(obs, z["cl"], z["gl"])
-        cur, goal = matcher.last["current"], matcher.last["goal"]
-        who_now = owners(top_down(z["rgb"], z["depth"], z["seg"], z["K"], z["E"]), cur)
-        who_goal = owners(top_down(z["grgb"], z["gdepth"], z["gseg"], z["K"], z["E"]), goal)
+        m = matched_scene(f, matcher)
+        names, pairing, who_now, who_goal = m.names, m.pairing, m.who_now, m.who_goal
+        tilt = {int(b): float(t) for b, t in zip(m.data["bodies"], m.data["tilt"])}
         paired: dict[int, list[str]] = {}
         for i, g in pairing.items():
             if g is not None and i in who_now:
