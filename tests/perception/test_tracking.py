@@ -155,6 +155,9 @@ def test_the_matcher_keeps_descriptors_for_tracking_by_look_only_when_asked():
     on.observe_pairing(labels, {0: None, 1: None})
     assert sorted(on._previous_looks) == [0, 1]
     on._looks_now = dict(zip(*on.describe(scene)))
+    described = dict(on._previous_looks)
+    on.observe_pairing(labels, {0: None, 1: None})  # this time from what match described
+    assert all(np.array_equal(on._previous_looks[i], described[i]) for i in (0, 1))
     look = on._appearance()
     assert set(look) == {(i, j) for i in (0, 1) for j in (0, 1)}
     assert look[(0, 0)] > 0.99  # unit descriptors: the same crop scores 1

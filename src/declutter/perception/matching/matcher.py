@@ -135,6 +135,8 @@ class LearnedMatcher(Matcher):
         t = self.cfg.tracking
         if t is None or t.same_look is None or cur is None or cur.labels.shape != labels.shape:
             return {}
+        if np.array_equal(labels, cur.labels) and set(cur.ids) <= set(self._looks_now):
+            return {i: self._looks_now[i] for i in cur.ids}  # match described these already
         ids, desc = self.describe(TopDownScene(cur.colour, cur.height, labels))
         return dict(zip(ids, desc))
 
