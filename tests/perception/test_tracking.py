@@ -177,3 +177,19 @@ def test_a_copy_placed_on_its_own_goal_does_not_hide_the_loss_when_tracking_by_l
     by_look = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=0.8)
     assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, CFG) == {}
     assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, by_look) == {(7, 6): 1.6}
+
+
+def test_pieces_of_one_object_carried_together_are_no_other_object_when_tracking_by_look():
+    # rot-sel episode 23: the segmenter cut the screwdriver into a handle (4) and a shaft (3),
+    # both paired with its goal (3). Carried to the goal together, the handle lands on it and
+    # the goal sees it; the shaft, re-identified as the shaft, must not inherit the goal.
+    goal = grid((3, (40, 40, 8, 8)))
+    before = grid((3, (5, 5, 6, 10)), (4, (5, 15, 8, 8)))
+    now = grid((5, (30, 40, 6, 10)), (6, (40, 40, 8, 8)))
+    paired, claims = {3: 3, 4: 3}, {3: 1.15, 4: 1.5}
+    looks = {3: {5: 0.3, 6: 1.5}}
+    appearance = {(5, 3): 1.0, (5, 4): 0.1, (6, 3): 0.1, (6, 4): 1.0}
+    by_look = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=0.8)
+    assert reidentified([5, 6], [3, 4], appearance, 0.8) == {5: 3, 6: 4}
+    assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, CFG, appearance) == {}
+    assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, by_look, appearance) == {}

@@ -91,8 +91,9 @@ def inherited_pairings(
     ``appearance``: {(instance now, instance before): descriptor score}; with
     ``cfg.same_look``, new instances re-identified as objects that went missing
     (:func:`reidentified`) are those objects: they are no other object's successor, and they
-    do not count as the goal still seeing its object; nor do unmoved instances paired with
-    another goal (a copy of the lost object's model, placed on its own goal, looks as it did).
+    do not count as the goal still seeing its object unless they were paired with the same
+    goal (pieces of one object); nor do unmoved instances paired with another goal (a copy of
+    the lost object's model, placed on its own goal, looks as it did).
     """
     iou = overlaps(labels, before)
     merged = _merged_into(labels, before, cfg.merged_share)
@@ -106,7 +107,9 @@ def inherited_pairings(
         if g is None or j not in claims or g not in looks:
             continue
         partners = {i for i, k in still if k != j and paired.get(k) == g}
-        others = {i for i, k in known.items() if k != j}  # new instances that are other objects
+        # New instances that are other objects; a piece of the same object (the segmenter cut
+        # a screwdriver in two, both pieces paired with g and carried together) is no other.
+        others = {i for i, k in known.items() if k != j and paired.get(k) != g}
         if cfg.same_look is not None:  # and unmoved ones paired with another goal (a copy of j's model)
             others |= {i for i, k in still if paired.get(k) not in (None, g)}
         seen = [v for i, v in looks[g].items() if i not in partners and i not in others]
