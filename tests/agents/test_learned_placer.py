@@ -167,7 +167,7 @@ def test_nothing_that_came_up_with_the_hand_stands_on_the_table(monkeypatch):
         return PlaceDecision("bin")
 
     monkeypatch.setattr(placer.policy, "decide", decide)
-    monkeypatch.setattr(placer, "_goal_view", lambda obs: (scene.color, scene.height))
+    monkeypatch.setattr(placer, "_goal_view", lambda obs: (scene.color, scene.height, None))
     placer.plan(_obs())
     now = seen["now"]
     assert not now[95:115, 75:145].any()  # 1, 2 and their rims

@@ -276,3 +276,26 @@ def test_a_buffer_keeps_further_from_goals_than_from_what_stands_now():
         return float(np.min(np.linalg.norm(goal[:, None] - placed[None], axis=2)))
 
     assert gap_to_goal() >= 0.015  # 8 mm before: the merge
+
+
+def test_a_buffer_keeps_out_of_the_goal_images_blind_spots_while_there_is_room():
+    # rot-swap episode 52: a padlock buffered behind the soup can's goal vanished from view
+    # when the can was set there, and nothing was left to do with the padlock's goal unfilled.
+    color, height, mask, goal_h = _block_scene()
+    policy = PlacePolicy(_tiny_net())
+    view, grasp, now = TargetView(color, height, mask), (0.5 - 0.256 + 0.14, -0.256 + 0.16), np.where(mask, 0.0, height)
+    ws = policy.workspace
+    first = policy.decide_buffer(view, grasp, 0.0, now, goal_h)
+    unseen = np.zeros_like(mask)
+    r, c = ws.to_pixel(first.x, first.y)
+    unseen[max(r - 40, 0) : r + 40, max(c - 40, 0) : c + 40] = True  # a blind spot round it
+    second = policy.decide_buffer(view, grasp, 0.0, now, goal_h, goal_unseen=unseen)
+    assert second.to == "buffer" and math.hypot(second.x - first.x, second.y - first.y) > 0.02
+    shift = np.round((np.array([second.x, second.y]) - np.asarray(grasp)) / ws.pixel_size).astype(int)
+    cells = np.argwhere(mask) + shift
+    assert not unseen[cells[:, 0], cells[:, 1]].any()  # the block lands where the camera sees it
+    # Where every free cell is blind, the nearest one as before (not the bin).
+    blind = policy.decide_buffer(view, grasp, 0.0, now, goal_h, goal_unseen=np.ones_like(mask))
+    assert (blind.to, blind.x, blind.y) == (first.to, first.x, first.y)
+    with pytest.raises(ValueError, match="goal_unseen"):
+        policy.decide_buffer(view, grasp, 0.0, now, goal_h, goal_unseen=np.ones((10, 10), bool))

@@ -62,8 +62,10 @@ class LearnedPlacer(Placer):
     name = "learned"
     needs_images = True
 
-    def __init__(self, policy: PlacePolicy, masks: MaskSource, use_matching: bool = True):
+    def __init__(self, policy: PlacePolicy, masks: MaskSource, use_matching: bool = True, buffers_in_view: bool = True):
         self.policy, self.masks, self.use_matching = policy, masks, use_matching
+        # Buffers out of the goal image's blind spots where there is room (PlacePolicy.decide_buffer).
+        self.buffers_in_view = buffers_in_view
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
         self.last_lifted: list = []
@@ -124,7 +126,7 @@ class LearnedPlacer(Placer):
     def _bring_back(self, obs: Observation, view: TargetView, grasp: Action) -> Action:
         """The free spot on the workspace, off every goal, nearest to where the stray lay."""
         grid, home = self._stray
-        _, goal_height = self._goal_view(obs)
+        _, goal_height, goal_unseen = self._goal_view(obs)
         anchor = grasp_point(view.mask, grid) if view.mask.any() else None
         d = self.policy.decide_buffer(
             view,
@@ -135,6 +137,7 @@ class LearnedPlacer(Placer):
             anchor,
             self._failed_buffers,
             view_grid=grid,
+            goal_unseen=goal_unseen,
         )
         self.last = d.to_dict()
         if d.to == "bin":
@@ -151,12 +154,25 @@ class LearnedPlacer(Placer):
         return Action("place", grasp.x, grasp.y, normalize_grasp_yaw(grasp.yaw), info={"to": "back", "why": why})
 
     def _goal_view(self, obs: Observation):
+        """(colour, height, unseen) of the goal image on the heightmap grid; ``unseen``: the
+        cells it does not see (behind the goal objects), None unless ``buffers_in_view``."""
         if self._goal is None or self._goal[0] is not obs.goal_depth:
             color, height = project_heightmap(
-                obs.goal_rgb, obs.goal_depth, obs.intrinsics, obs.extrinsics, self.policy.workspace
+                obs.goal_rgb,
+                obs.goal_depth,
+                obs.intrinsics,
+                obs.extrinsics,
+                self.policy.workspace,
+                unseen_height=np.nan,
             )
-            self._goal = (obs.goal_depth, color, height)
-        return self._goal[1], self._goal[2]
+            unseen = np.isnan(height)
+            self._goal = (
+                obs.goal_depth,
+                color,
+                np.where(unseen, 0.0, height),
+                unseen if self.buffers_in_view else None,
+            )
+        return self._goal[1:]
 
     def _from_last_buffer(self, grasp: Action) -> bool:
         """Whether this object was picked up where the last buffer move left one: buffering it
@@ -248,7 +264,7 @@ class LearnedPlacer(Placer):
             return self._bring_back(obs, view, grasp)
         # The wrist yaw the grasp primitive really turned to (it folds yaws outside the window).
         grasp_yaw = normalize_grasp_yaw(grasp.yaw)
-        goal_color, goal_height = self._goal_view(obs)
+        goal_color, goal_height, goal_unseen = self._goal_view(obs)
         # What stands on the table now: the grasp-time view without the grasped object, what
         # came up with it and their rims (``HELD_RIM_CELLS``). The live
         # view shows the hand and the held object over the grasp point, on what may be its goal.
@@ -259,7 +275,9 @@ class LearnedPlacer(Placer):
         anchor = grasp_point(view.mask, self.policy.workspace) if view.mask.any() else None
         avoid = self._failed_buffers
         if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
-            d = self.policy.decide_buffer(view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid)
+            d = self.policy.decide_buffer(
+                view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid, goal_unseen=goal_unseen
+            )
         else:
             d = self.policy.decide(
                 goal_color,
@@ -277,10 +295,11 @@ class LearnedPlacer(Placer):
                 turn_prior=self._turn_prior,
                 avoid_turns=self._failed_turns,
                 avoid_buffers=avoid,
+                goal_unseen=goal_unseen,
             )
             if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
                 d = self.policy.decide_buffer(
-                    view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid
+                    view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid, goal_unseen=goal_unseen
                 )
             if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
                 self._failed_turns.append(d.turn)

@@ -9,7 +9,8 @@
    standing in the scene now, is subtracted (``occupancy_weight`` per cell); rotations the
    wrist cannot turn to are ruled out.
 3. If its goal is taken (a swap), the object goes to a buffer, the free cell nearest to where
-   it was grasped that covers nothing standing now and no object's goal, unturned. Taken: with
+   it was grasped that covers nothing standing now and no object's goal, unturned, and out of
+   the camera's blind spots in the goal image where there is such a cell. Taken: with
    a matched goal footprint, by the sequencer's rule (other objects cover enough of it, see
    ``graphs.perceived.covers``), so the two parts agree; without one, when the best match lands
    on occupied cells.
@@ -184,6 +185,7 @@ class PlacePolicy:
         turn_prior: float | None = None,
         avoid_turns: tuple[float, ...] | list[float] = (),
         avoid_buffers: tuple | list = (),
+        goal_unseen: np.ndarray | None = None,
     ) -> PlaceDecision:
         """Where the object grasped at ``grasp_xy`` (seen then as ``grasp_*``) goes now;
         ``goal_region`` (heightmap-grid bool) is its matched goal object's footprint, if known.
@@ -201,7 +203,8 @@ class PlacePolicy:
         check, colour and height turned onto the goal instance, tells the ends apart.
         ``avoid_turns``: turns whose place just failed (the arm could not reach the pose) are
         ruled out, with their neighbours, if any other turn is left; ``avoid_buffers``: (x, y)
-        of buffer places that failed so (see :meth:`decide_buffer`)."""
+        of buffer places that failed so, and ``goal_unseen``: the heightmap cells the goal image
+        does not see (see :meth:`decide_buffer`)."""
         cfg = self.cfg
         goal_feats, goal_occupied = self._goal(goal_color, goal_height)
         grasp_xy = np.asarray(grasp_xy, dtype=float)
@@ -242,7 +245,16 @@ class PlacePolicy:
             taken = overlap[r, i, j] >= GOAL_TAKEN_CELLS
         if taken and allow_buffer:
             return self._buffer(
-                footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, float(logits[r, i, j]), none, avoid_buffers
+                footprint,
+                now,
+                goal_occupied,
+                grasp_xy,
+                anchor,
+                grasp_yaw,
+                float(logits[r, i, j]),
+                none,
+                avoid_buffers,
+                self._hidden(goal_unseen),
             )
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
 
@@ -341,12 +353,19 @@ class PlacePolicy:
         anchor_xy=None,
         avoid: tuple | list = (),
         view_grid: WorkspaceConfig | None = None,
+        goal_unseen: np.ndarray | None = None,
     ):
         """A buffer place for the object seen in ``view`` (colour, height, mask at grasp time),
         at least ``AVOID_BUFFER_M`` from each (x, y) in ``avoid`` (buffer places the arm could
         not reach: the nearest free spot was tried three times over, then the target binned).
         ``view_grid``: the grid ``view`` is on, if not the workspace (an object picked up off
-        it: the buffer on the workspace nearest to where it lay brings it back)."""
+        it: the buffer on the workspace nearest to where it lay brings it back).
+
+        ``goal_unseen`` (heightmap-grid bool): cells the goal image does not see, behind the
+        goal objects from the camera. A buffer there is kept for when no other cell is free:
+        once the goal objects stand, the object waiting there is hidden, and nothing is left
+        to do with its goal unfilled (rot-swap episode 52: a padlock buffered 8 cm behind
+        the soup can's goal vanished when the can was set on it)."""
         grasp_xy = np.asarray(grasp_xy, dtype=float)
         anchor = grasp_xy if anchor_xy is None else np.asarray(anchor_xy, dtype=float)
         row, col = self.cell(*anchor, grid=view_grid)
@@ -354,14 +373,33 @@ class PlacePolicy:
         footprint = self._footprints(current, row, col, torch.zeros(1))
         goal_occupied = pooled(goal_height > OCCUPIED_HEIGHT, self.cfg.input_stride)
         return self._buffer(
-            footprint, self._occupied(now_height), goal_occupied, grasp_xy, anchor, grasp_yaw, math.nan, math.nan, avoid
+            footprint,
+            self._occupied(now_height),
+            goal_occupied,
+            grasp_xy,
+            anchor,
+            grasp_yaw,
+            math.nan,
+            math.nan,
+            avoid,
+            self._hidden(goal_unseen),
         )
 
+    def _hidden(self, unseen: np.ndarray | None) -> torch.Tensor | None:
+        """Network cells with an unseen heightmap cell in them; None for no map."""
+        if unseen is None:
+            return None
+        side = self.cfg.grid * self.cfg.input_stride
+        if unseen.shape != (side, side):
+            raise ValueError(f"goal_unseen must be a ({side}, {side}) heightmap mask, got {unseen.shape}")
+        return torch.from_numpy(pooled(unseen, self.cfg.input_stride).astype(np.float32))
+
     def _buffer(
-        self, footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, score, none, avoid=()
+        self, footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, score, none, avoid=(), hidden=None
     ) -> PlaceDecision:
         """Unturned, on free table that is no object's goal, nearest to where it lies (the
-        footprint is centred on ``anchor``; the grasp point keeps its offset from it)."""
+        footprint is centred on ``anchor``; the grasp point keeps its offset from it); where
+        some such cell has no ``hidden`` cell under the footprint, one of those."""
         cfg = self.cfg
         goal = torch.from_numpy(goal_occupied.astype(np.float32))
         blocked = torch.maximum(grown(now.float(), BUFFER_MARGIN), grown(goal, GOAL_MARGIN))
@@ -379,6 +417,9 @@ class PlacePolicy:
             for ax, ay in avoid:
                 keep = np.hypot(hand[:, 0] - ax, hand[:, 1] - ay) >= AVOID_BUFFER_M
                 cells, hand = cells[keep], hand[keep]
+        if hidden is not None and hidden.any() and len(cells):
+            blind = correlate(hidden[None], footprint[:1, None])[0].numpy()[cells[:, 0], cells[:, 1]] >= 0.5
+            cells = cells[~blind] if not blind.all() else cells
         if not len(cells):
             return PlaceDecision("bin", score=score, none_logit=none)
         r0, c0 = self.cell(*anchor)
