@@ -189,3 +189,26 @@ def test_a_target_with_no_free_buffer_is_set_back_where_it_was_picked_once(monke
     assert back.primitive == "place" and back.info["to"] == "back"
     assert (back.x, back.y, back.yaw) == (0.45, 0.02, 0.3)
     assert placer.plan(obs).primitive == "place_in_bin"  # that failed too: the bin, not a loop
+
+
+def test_the_goal_view_tells_what_the_goal_image_does_not_see():
+    from declutter.simulation.camera import CameraConfig, depth_to_points, look_at
+    from declutter.simulation.heightmap import project_heightmap
+
+    cam = CameraConfig()
+    pose = look_at(cam.position, cam.target, cam.up)
+    rays = depth_to_points(np.ones((cam.height, cam.width), np.float32), cam.intrinsics, pose) - pose[:3, 3]
+    depth = (-pose[2, 3] / rays[..., 2]).astype(np.float32)  # the bare table
+    rgb = np.full((cam.height, cam.width, 3), 128, np.uint8)
+    placer = _placer(_scene())
+    assert not placer._goal_view(Observation(rgb, depth, rgb, depth, cam.intrinsics, pose, holding=True))[2].any()
+    depth = depth.copy()
+    depth[200:260, 280:360] *= 0.8  # something standing: what lies behind it is hidden
+    obs = Observation(rgb, depth, rgb, depth, cam.intrinsics, pose, holding=True)
+    color, height, unseen = placer._goal_view(obs)
+    want_color, want_height = project_heightmap(rgb, depth, cam.intrinsics, pose, placer.policy.workspace)
+    assert np.array_equal(color, want_color) and np.array_equal(height, want_height) and height.dtype == np.float32
+    assert unseen.sum() > 1000 and not unseen[height > 0.01].any()
+    placer.buffers_in_view = False
+    placer.reset()
+    assert placer._goal_view(obs)[2] is None

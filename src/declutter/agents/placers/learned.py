@@ -169,7 +169,7 @@ class LearnedPlacer(Placer):
             self._goal = (
                 obs.goal_depth,
                 color,
-                np.where(unseen, 0.0, height),
+                np.where(unseen, np.float32(0.0), height),
                 unseen if self.buffers_in_view else None,
             )
         return self._goal[1:]
