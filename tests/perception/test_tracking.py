@@ -4,7 +4,7 @@ from declutter.perception.matching.crops import TopDownScene
 from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
 from declutter.perception.matching.tracking import TrackingConfig, inherited_pairings, overlaps, reidentified
 
-CFG = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5)
+CFG = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None)  # by footprint only
 
 
 def grid(*boxes) -> np.ndarray:
@@ -161,7 +161,7 @@ def test_the_matcher_keeps_descriptors_for_tracking_by_look_only_when_asked():
     look = on._appearance()
     assert set(look) == {(i, j) for i in (0, 1) for j in (0, 1)}
     assert look[(0, 0)] > 0.99  # unit descriptors: the same crop scores 1
-    off = LearnedMatcher()
+    off = LearnedMatcher(config=MatcherConfig(tracking=TrackingConfig(same_look=None)))
     off.last = {"current": scene}
     off.observe_pairing(labels, {0: None, 1: None})
     assert off._previous_looks == {} and off._appearance() is None

@@ -39,9 +39,11 @@ class TrackingConfig:
     # can -0.3 against the standing one (rot-clutter-sel episode 26, session 22). With it on,
     # the goal no longer "still sees" its object in the second soup can standing on its own
     # goal (1.46 against the lost can's 1.60), which had stopped the succession there. At 0.8,
-    # the first 30 rot-clutter-sel episodes: 13 completed against 12 (26 gained, none lost;
-    # results/learned-experiments/s22-same-look/); other settings not run yet, so off.
-    same_look: float | None = None
+    # against off (results/learned-experiments/s22-same-look/, s23-same-look-blind/): the first
+    # 30 rot-clutter-sel episodes 13 completed against 12 (26 gained), rot 29 against 28,
+    # rot-sel and rot-swap-sel the same; rot-swap-clutter-sel 15 against 16 (with the buffers'
+    # blind-spot rule; episode 23 lost after an 8 mm buffer shift, traced). On since session 23.
+    same_look: float | None = 0.8
 
 
 def _joint_counts(labels: np.ndarray, before: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
