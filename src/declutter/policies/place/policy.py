@@ -316,10 +316,7 @@ class PlacePolicy:
     def region_cells(self, goal_region: np.ndarray) -> np.ndarray | None:
         """Network cells (bool) on or within ``REGION_MARGIN`` of the goal footprint; None if
         the footprint is empty on the network grid."""
-        side = self.cfg.grid * self.cfg.input_stride
-        if goal_region.shape != (side, side):
-            raise ValueError(f"goal region must be a ({side}, {side}) heightmap mask, got {goal_region.shape}")
-        region = torch.from_numpy(pooled(goal_region, self.cfg.input_stride).astype(np.float32))
+        region = self._network_cells(goal_region, "goal region")
         if not region.any():
             return None
         return grown(region, REGION_MARGIN).numpy() > 0.5
@@ -387,12 +384,15 @@ class PlacePolicy:
 
     def _hidden(self, unseen: np.ndarray | None) -> torch.Tensor | None:
         """Network cells with an unseen heightmap cell in them; None for no map."""
-        if unseen is None:
-            return None
+        return None if unseen is None else self._network_cells(unseen, "goal_unseen")
+
+    def _network_cells(self, mask: np.ndarray, name: str) -> torch.Tensor:
+        """A heightmap-grid bool mask pooled onto the network grid (0/1 float), after checking
+        its shape (``name`` says which argument it was)."""
         side = self.cfg.grid * self.cfg.input_stride
-        if unseen.shape != (side, side):
-            raise ValueError(f"goal_unseen must be a ({side}, {side}) heightmap mask, got {unseen.shape}")
-        return torch.from_numpy(pooled(unseen, self.cfg.input_stride).astype(np.float32))
+        if mask.shape != (side, side):
+            raise ValueError(f"{name} must be a ({side}, {side}) heightmap mask, got {mask.shape}")
+        return torch.from_numpy(pooled(mask, self.cfg.input_stride).astype(np.float32))
 
     def _buffer(
         self, footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, score, none, avoid=(), hidden=None
