@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import tempfile
 from dataclasses import dataclass
@@ -38,7 +37,7 @@ from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
 from declutter.perception.registry import make_segmenter
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.world import PhysicsBlowUp, World
-from declutter.tasks.scene import SceneRejected, SceneSampler
+from declutter.tasks.scene import SceneRejected, SceneSampler, knock_over
 from declutter.tasks.settings import SETTINGS
 
 
@@ -55,12 +54,7 @@ def render_scenes(setting: str, n: int, topple: float, objects: str, seed: int, 
         rng = np.random.default_rng([seed, idx, 1])  # the topples; the scene draws its own
         try:
             ep = sampler.sample(seed, idx)
-            for body in ep.bodies:
-                if rng.random() < topple:
-                    pos, _ = world.pose(body)
-                    q = world.p.getQuaternionFromEuler([math.pi / 2, 0.0, rng.uniform(-math.pi, math.pi)])
-                    world.p.resetBasePositionAndOrientation(body, [pos[0], pos[1], pos[2] + 0.05], q)
-            world.settle()
+            knock_over(world, list(ep.bodies), rng, topple)
         except (SceneRejected, PhysicsBlowUp) as exc:
             tqdm.write(f"scene {idx} skipped: {exc}")
             continue

@@ -38,3 +38,19 @@ def test_bad_files(tmp_path):
     bad.write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="not a readable scene"):
         load_scene(bad)
+
+
+def test_knocked_over_scenes_lay_objects_on_their_side_and_keep_the_goal_upright(tmp_path):
+    import pytest
+
+    with pytest.raises(ValueError, match="topple"):
+        generate(tmp_path, 1, topple=1.5)
+    assert generate(tmp_path, 1, seed=7, objects="train", workers=1, topple=1.0)["done"] == 1
+    r = load_scene(tmp_path / "scene_00000.npz")
+    assert r.start_tilt.shape == (len(r.names),)
+    assert (r.start_tilt > 45).any()  # some lie on their side (a flat one falls back flat)
+
+
+def test_several_data_folders_read_as_one(scene_data, tmp_path):
+    files = scene_files(f"{scene_data},{scene_data}")
+    assert len(files) == 2 * len(scene_files(scene_data))

@@ -317,7 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--seed", type=int, default=0)
     tr.add_argument("--out", default=None, help="default: runs/<part>")
     tr.add_argument(
-        "--data", default="runs/perception/data", help="segmentation, matcher, place: `declutter data` folder"
+        "--data",
+        default="runs/perception/data",
+        help="segmentation, matcher, place: `declutter data` folder (several: comma-separated)",
     )
     tr.add_argument("--iterations", type=int, default=None, help="segmentation, matcher, push-grasp: iterations")
     tr.add_argument("--threads", type=int, default=2, help="segmentation, matcher, push-grasp: torch CPU threads")

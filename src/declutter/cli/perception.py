@@ -14,7 +14,9 @@ def cmd_data(args) -> None:
     from declutter.perception.data import generate
 
     out = _writable_dir(args.out)
-    counts = generate(out, args.scenes, seed=args.seed, objects=args.objects, workers=args.workers)
+    if not 0.0 <= args.topple <= 1.0:
+        raise CliError(f"--topple must be in [0, 1], got {args.topple}")
+    counts = generate(out, args.scenes, seed=args.seed, objects=args.objects, workers=args.workers, topple=args.topple)
     print(f"{out}: {counts['done']} written, {counts['skipped']} already there, {counts['rejected']} rejected")
 
 
@@ -25,6 +27,9 @@ def register(sub) -> None:
     da.add_argument("--seed", type=int, default=1000, help="benchmarks use seed 0; keep data seeds apart")
     da.add_argument("--objects", default="train")
     da.add_argument("--workers", type=int, default=2)
+    da.add_argument(
+        "--topple", type=float, default=0.0, help="chance that each start object is laid on its side (goal upright)"
+    )
     da.add_argument("--out", default="runs/perception/data")
     da.set_defaults(fn=cmd_data)
     ep = sub.add_parser("eval-perception", help="segmentation, matching and classification scores (JSON)")
@@ -55,7 +60,6 @@ def check_training_args(args) -> None:
 
 
 def cmd_train_perception(args) -> None:
-    from pathlib import Path
 
     check_training_args(args)
     out = _writable_dir(args.out or f"runs/{args.part}")
@@ -66,14 +70,14 @@ def cmd_train_perception(args) -> None:
         extra = {"iterations": args.iterations} if args.iterations else {}
         cfg = SegTrainConfig(seed=args.seed, threads=args.threads, init_from=args.init_from, **extra)
         model_cfg = SegNetConfig(boundary_head=True, instances="boundaries") if args.boundary_head else None
-        result = train_segmentation(Path(args.data), out, cfg, model_cfg, resume=not args.restart)
+        result = train_segmentation(args.data, out, cfg, model_cfg, resume=not args.restart)
     else:
         from declutter.training.matching import MatchTrainConfig, train_matcher
 
         cfg = MatchTrainConfig(
             seed=args.seed, threads=args.threads, **({"iterations": args.iterations} if args.iterations else {})
         )
-        result = train_matcher(Path(args.data), out, cfg, resume=not args.restart)
+        result = train_matcher(args.data, out, cfg, resume=not args.restart)
     print(f"{args.part}: {result}; weights in {out / 'model'}")
 
 

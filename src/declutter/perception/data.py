@@ -9,7 +9,12 @@ images of an episode sampled like the benchmark's, with train objects only:
 * ``{start,goal}_seg`` int16 instance index, -1 for background (table, bin, robot);
 * per instance index: ``names``, ``is_target``, ``symmetry_order``, planar ``start_yaw`` and
   ``goal_yaw`` (NaN where an object is not in the goal), ``start_xy``, ``goal_xy``;
-* ``intrinsics``, ``extrinsics``.
+* ``intrinsics``, ``extrinsics``;
+* ``start_tilt`` (degrees from upright) per instance index.
+
+With ``topple`` > 0 (``--topple``), each start object is laid on its side with that chance
+(``tasks.scene.knock_over``, from ``default_rng([s, i, 1])``); the goal stays upright. Such
+scenes teach the matcher objects knocked over during an episode.
 
 Scene ``i`` of seed ``s`` draws from ``default_rng([s, i])`` through the task sampler, so the
 data are the same for any worker count. Sparse (3–7), medium (8–14) and dense (16–20) piles
@@ -45,6 +50,7 @@ class SceneJob:
     seed: int
     objects: str
     out: str
+    topple: float = 0.0
 
 
 _WORKER: dict = {}
@@ -65,8 +71,8 @@ def _depth_u16(depth: np.ndarray) -> np.ndarray:
 def make_scene(job: SceneJob) -> str:
     """Render scene ``job.index`` to ``out/scene_XXXXX.npz``; returns 'done', 'skipped' or 'rejected'."""
     from declutter.simulation.objects import resolve_objects
-    from declutter.simulation.world import World
-    from declutter.tasks.scene import SceneRejected, SceneSampler
+    from declutter.simulation.world import PhysicsBlowUp, World
+    from declutter.tasks.scene import SceneRejected, SceneSampler, knock_over
 
     path = Path(job.out) / f"scene_{job.index:05d}.npz"
     if path.is_file():
@@ -78,7 +84,11 @@ def make_scene(job: SceneJob) -> str:
     setting = DATA_SETTINGS[job.index % len(DATA_SETTINGS)]
     try:
         ep = SceneSampler(world, setting, pool).sample(job.seed, job.index)
-    except SceneRejected:
+        if job.topple:
+            knock_over(world, list(ep.bodies), np.random.default_rng([job.seed, job.index, 1]), job.topple)
+            if any(world.lost(b) or not world.in_workspace(b) for b in ep.bodies):
+                raise SceneRejected("an object knocked over left the workspace")
+    except (SceneRejected, PhysicsBlowUp):
         return "rejected"
     start = world.render()
     bodies = list(ep.bodies)
@@ -101,6 +111,7 @@ def make_scene(job: SceneJob) -> str:
         "goal_xy": np.array([(p.x, p.y) if p else (nan, nan) for p in goal_pose], dtype=np.float32),
         "intrinsics": start.intrinsics,
         "extrinsics": start.extrinsics,
+        "start_tilt": np.array([world.tilt_deg(b) for b in bodies], dtype=np.float32),
     }
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".npz")
     os.close(fd)
@@ -113,15 +124,19 @@ def make_scene(job: SceneJob) -> str:
     return "done"
 
 
-def generate(out: str | Path, scenes: int, seed: int = 1000, objects: str = "train", workers: int = 1) -> dict:
+def generate(
+    out: str | Path, scenes: int, seed: int = 1000, objects: str = "train", workers: int = 1, topple: float = 0.0
+) -> dict:
     """Render ``scenes`` scenes into ``out`` (resumable); returns counts by outcome."""
     from declutter.evaluation.executor import make_executor
 
     if scenes < 1:
         raise ValueError(f"--scenes must be at least 1, got {scenes}")
+    if not 0.0 <= topple <= 1.0:
+        raise ValueError(f"--topple must be in [0, 1], got {topple}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [SceneJob(i, seed, objects, str(out)) for i in range(scenes)]
+    jobs = [SceneJob(i, seed, objects, str(out), topple) for i in range(scenes)]
     counts = {"done": 0, "skipped": 0, "rejected": 0}
     executor = make_executor(workers)
     try:
@@ -151,6 +166,7 @@ class SceneRecord:
     goal_xy: np.ndarray
     intrinsics: np.ndarray
     extrinsics: np.ndarray
+    start_tilt: np.ndarray | None = None  # files written before it was stored lack it
 
 
 def load_scene(path: str | Path) -> SceneRecord:
@@ -173,6 +189,10 @@ def split_held_out(files: list[Path]) -> tuple[list[Path], list[Path]]:
 
 
 def scene_files(folder: str | Path) -> list[Path]:
+    """The scene files of a data folder, or of several given as one comma-separated string
+    (upright and knocked-over scenes, say), folder by folder."""
+    if isinstance(folder, str) and "," in folder:
+        return [f for part in folder.split(",") if part.strip() for f in scene_files(Path(part.strip()))]
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"no data folder at {folder} (make one with `declutter data segmentation`)")

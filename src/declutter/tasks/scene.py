@@ -241,3 +241,21 @@ def blocks(world: World, ep: Episode, blocker: int, target: int) -> bool:
 
 def is_swap(world: World, ep: Episode, a: int, b: int) -> bool:
     return blocks(world, ep, a, b) and blocks(world, ep, b, a)
+
+
+def knock_over(world: World, bodies: list[int], rng: np.random.Generator, chance: float) -> list[int]:
+    """Lay each of ``bodies`` on its side with probability ``chance`` (a random heading, 5 cm
+    up) and let the scene settle; returns the bodies knocked over. In episodes objects end up
+    lying (a missed grasp, a placement beside them), and a matcher that has only seen them
+    upright no longer knows them; data and measurements use this to show it such scenes."""
+    if not 0.0 <= chance <= 1.0:
+        raise ValueError(f"topple chance must be in [0, 1], got {chance}")
+    knocked = []
+    for body in bodies:
+        if rng.random() < chance:
+            pos, _ = world.pose(body)
+            q = world.p.getQuaternionFromEuler([math.pi / 2, 0.0, rng.uniform(-math.pi, math.pi)])
+            world.p.resetBasePositionAndOrientation(body, [pos[0], pos[1], pos[2] + 0.05], q)
+            knocked.append(body)
+    world.settle()
+    return knocked

@@ -144,7 +144,7 @@ def matching_accuracy(model: MatchNet, scenes: list[_Scene]) -> dict:
 
 
 def train_matcher(
-    data: Path,
+    data: str | Path,
     out: Path,
     train_cfg: MatchTrainConfig | None = None,
     model_cfg: MatchNetConfig | None = None,

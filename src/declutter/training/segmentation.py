@@ -182,7 +182,7 @@ def _init_from(model: SegNet, folder: str) -> None:
 
 
 def train_segmentation(
-    data: Path,
+    data: str | Path,
     out: Path,
     train_cfg: SegTrainConfig | None = None,
     model_cfg: SegNetConfig | None = None,
