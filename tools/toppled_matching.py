@@ -150,22 +150,28 @@ def main() -> None:
     ap.add_argument("--objects", default="train")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--extent-weight", type=float, nargs="+", default=[0.0, 2.0])
+    ap.add_argument(
+        "--weights", nargs="+", default=[None], help="MatchNet weight folders to compare (default: the shipped ones)"
+    )
     ap.add_argument("--cache", type=Path, default=Path("runs/toppled_matching"))
     args = ap.parse_args()
     if not 0.0 <= args.topple <= 1.0:
         raise SystemExit(f"--topple must be a probability, got {args.topple}")
     out = args.cache / f"{args.setting}-{args.objects}-p{args.topple}-s{args.seed}"
     files = render_scenes(args.setting, args.scenes, args.topple, args.objects, args.seed, out)
-    rows = {}
-    for w in args.extent_weight:
-        rows[str(w)] = score(files, LearnedMatcher(config=MatcherConfig(extent_weight=w)))
-        print(f"extent_weight {w}: {rows[str(w)]}")
+    rows: dict = {}
+    for weights in args.weights:
+        key = weights or "shipped"
+        for w in args.extent_weight:
+            matcher = LearnedMatcher(weights, config=MatcherConfig(extent_weight=w))
+            rows.setdefault(key, {})[str(w)] = score(files, matcher)
+            print(f"MatchNet {key}, extent_weight {w}: {rows[key][str(w)]}")
     summary = {
         "setting": args.setting,
         "objects": args.objects,
         "topple": args.topple,
         "scenes": len(files),
-        "by_extent_weight": rows,
+        "by_weights_and_extent_weight": rows,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 

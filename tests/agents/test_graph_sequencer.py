@@ -121,3 +121,20 @@ def test_a_goal_settles_after_its_object_is_picked_up_near_it_twice():
     for _ in range(SETTLE_VISITS):
         seq._count_visit(near, seq.rank(near))
     assert seq._goal_visits == {7: SETTLE_VISITS}
+
+
+def test_with_nothing_else_left_the_pieces_taken_for_parts_of_placed_objects_are_tried_twice_each():
+    from declutter.agents.sequencers.graph import LAST_RESORT_TRIES
+
+    seq = _sequencer(ExactGEDScorer())
+    seq._last_resort_tried = []
+    # Target 1 is placed; 2 and 3, small and unpaired, touch it: taken for pieces of it.
+    current = _map((0.5, 0.0, 0.03, 1), (0.5, 0.035, 0.005, 2), (0.5, -0.04, 0.01, 3))
+    scene = PerceivedScene(current, current, {1: 1, 2: None, 3: None}, done={1}, fragments={2, 3})
+    assert seq.rank(scene) == []  # the ordinary ranking leaves nothing
+    tries = [seq._last_resort(scene) for _ in range(2 * LAST_RESORT_TRIES + 1)]
+    assert tries[:LAST_RESORT_TRIES] == [[3, 2]] * LAST_RESORT_TRIES  # the larger first
+    assert tries[LAST_RESORT_TRIES : 2 * LAST_RESORT_TRIES] == [[2]] * LAST_RESORT_TRIES
+    assert tries[-1] == []  # then the episode ends, no loop
+    seq.reset(ground_truth=object())  # the oracle parts only keep it
+    assert seq._last_resort(scene) == [3, 2]  # a new episode forgets

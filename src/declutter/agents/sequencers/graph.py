@@ -22,6 +22,11 @@ from declutter.graphs.scene_graph import GraphConfig, SceneGraph
 from declutter.perception.base import Matcher, Segmenter, instance_ids
 from declutter.simulation.heightmap import WorkspaceConfig
 
+# The last resort (``GraphSequencer._last_resort``) tries each spot this many times: a piece
+# that is part of a placed object comes back to the same spot, and would loop to the step budget.
+LAST_RESORT_TRIES = 2
+LAST_RESORT_RADIUS_M = 0.03
+
 
 def ged_similarity(ged: float, n1: int, n2: int) -> float:
     """SimGNN's normalised similarity exp(-GED / ((|G1| + |G2|) / 2))."""
@@ -94,6 +99,7 @@ class GraphSequencer(Sequencer):
         self.last_strays: np.ndarray | None = None  # the segmenter's strays of that frame
         self._perceive_cache: dict = {}
         self._goal_visits: dict[int, int] = {}  # goal id -> pick-ups from near it (SETTLE_VISITS)
+        self._last_resort_tried: list[np.ndarray] = []
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
@@ -101,6 +107,7 @@ class GraphSequencer(Sequencer):
         self.rng = np.random.default_rng(self.cfg.seed)  # every episode draws the same stream
         self._perceive_cache: dict = {}
         self._goal_visits: dict[int, int] = {}
+        self._last_resort_tried: list[np.ndarray] = []  # where _last_resort sent the grasper
 
     def order(self, obs: Observation) -> list[int]:
         settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
@@ -113,7 +120,27 @@ class GraphSequencer(Sequencer):
         self.last_strays = self.segmenter.last_strays
         if self.last_strays is not None:
             ranked = ranked + [STRAY_BASE + k for k in instance_ids(self.last_strays)]
-        return ranked
+        return ranked or self._last_resort(scene)
+
+    def _last_resort(self, scene: PerceivedScene) -> list[int]:
+        """With nothing else left, the unpaired pieces taken for parts of paired objects
+        (``PerceivedScene.fragments``), largest first, each spot at most ``LAST_RESORT_TRIES``
+        times: the episode would end here otherwise. A spoon dropped beside the plum on its
+        goal was taken for a piece of it and never binned (rot-clutter-sel episode 5). A piece
+        that is part of a placed object comes up with it, and the placer puts it back on its
+        goal (``LearnedPlacer._adopt_lifted``)."""
+        ws = self.cfg.workspace
+        out = []
+        for i in sorted(scene.fragments, key=lambda i: -int((scene.current == i).sum())):
+            cells = np.argwhere(scene.current == i)
+            if not len(cells):
+                continue
+            xy = np.array(ws.to_world(*cells.mean(axis=0)))
+            if sum(np.hypot(*(xy - t)) < LAST_RESORT_RADIUS_M for t in self._last_resort_tried) < LAST_RESORT_TRIES:
+                out.append((i, xy))
+        if out:
+            self._last_resort_tried.append(out[0][1])
+        return [i for i, _ in out]
 
     def image_mask(self, i: int) -> np.ndarray:
         """(H, W) bool: the camera pixels of object ``i`` of the last decision's order, an
