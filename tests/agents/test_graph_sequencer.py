@@ -138,3 +138,27 @@ def test_with_nothing_else_left_the_pieces_taken_for_parts_of_placed_objects_are
     assert tries[-1] == []  # then the episode ends, no loop
     seq.reset(ground_truth=object())  # the oracle parts only keep it
     assert seq._last_resort(scene) == [3, 2]  # a new episode forgets
+
+
+def test_last_resort_then_takes_the_small_spill_of_a_placed_instance_as_an_object_of_its_own():
+    from declutter.agents.sequencers.graph import LAST_RESORT_TRIES
+
+    seq = _sequencer(ExactGEDScorer())
+    seq._last_resort_tried = []
+    # Placed target 1's instance reaches 2.4 cm past its goal's edge: a neighbour merged with it,
+    # too small for perceive to split off (SPILL_CELLS), and no fragment.
+    goal = _map((0.5, 0.0, 0.03, 1))
+    current = goal.copy()
+    r0, c0 = WS.to_pixel(0.5 - 0.03, 0.04)
+    r1, c1 = WS.to_pixel(0.5 + 0.03, 0.054)
+    current[r0:r1, c0:c1] = 1
+    frame = lambda: PerceivedScene(current, goal, {1: 1}, done={1})  # noqa: E731 (each decision perceives anew)
+    scene = frame()
+    assert seq.rank(scene) == []
+    picked = seq._last_resort(scene)
+    assert len(picked) == 1 and picked[0] != 1
+    assert scene.match[picked[0]] is None and (scene.current == picked[0]).sum() >= 100
+    assert (scene.current == 1).sum() > (goal == 1).sum() * 0.9  # the placed one keeps its goal cells
+    for _ in range(LAST_RESORT_TRIES - 1):
+        assert len(seq._last_resort(frame())) == 1
+    assert seq._last_resort(frame()) == []

@@ -337,23 +337,33 @@ def split_spills(
     another goal is that goal's object and stays."""
     out, match = current, dict(match)
     next_id = int(current.max()) + 1
-    for i in sorted(done):
-        g = match.get(i)
-        spill = (current == i) & ~ndimage.binary_dilation(goal == g, iterations=SPILL_MARGIN)
-        if spill.sum() < SPILL_CELLS:
-            continue
-        pieces, n = ndimage.label(spill)
-        sizes = ndimage.sum(spill, pieces, range(1, n + 1))
-        piece = pieces == int(np.argmax(sizes)) + 1
-        others = (goal >= 0) & (goal != g)
-        if piece.sum() < SPILL_CELLS or (piece & others).sum() > 0.5 * piece.sum():
-            continue
+    for _, piece in spill_pieces(current, goal, match, done, SPILL_CELLS):
         if out is current:
             out = current.copy()
         out[piece] = next_id
         match[next_id] = None
         next_id += 1
     return out, match
+
+
+def spill_pieces(
+    current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], done: set[int], min_cells: int
+) -> list[tuple[int, np.ndarray]]:
+    """(placed instance, its largest connected piece beyond its goal footprint) for the placed
+    instances whose piece has ``min_cells`` or more and lies mostly on no other goal."""
+    out = []
+    for i in sorted(done):
+        g = match.get(i)
+        spill = (current == i) & ~ndimage.binary_dilation(goal == g, iterations=SPILL_MARGIN)
+        if spill.sum() < min_cells:
+            continue
+        pieces, n = ndimage.label(spill)
+        sizes = ndimage.sum(spill, pieces, range(1, n + 1))
+        piece = pieces == int(np.argmax(sizes)) + 1
+        others = (goal >= 0) & (goal != g)
+        if piece.sum() >= min_cells and (piece & others).sum() <= 0.5 * piece.sum():
+            out.append((i, piece))
+    return out
 
 
 def fragments(current: np.ndarray, match: dict[int, int | None]) -> set[int]:

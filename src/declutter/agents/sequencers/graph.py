@@ -17,7 +17,7 @@ import numpy as np
 from declutter.agents.base import Observation, Sequencer
 from declutter.agents.graspers.masks import STRAY_BASE
 from declutter.graphs.ged import graph_edit_distance
-from declutter.graphs.perceived import SETTLE_VISITS, PerceivedScene, near_goal, perceive
+from declutter.graphs.perceived import SETTLE_VISITS, PerceivedScene, near_goal, perceive, spill_pieces
 from declutter.graphs.scene_graph import GraphConfig, SceneGraph
 from declutter.perception.base import Matcher, Segmenter, instance_ids
 from declutter.simulation.heightmap import WorkspaceConfig
@@ -26,6 +26,7 @@ from declutter.simulation.heightmap import WorkspaceConfig
 # that is part of a placed object comes back to the same spot, and would loop to the step budget.
 LAST_RESORT_TRIES = 2
 LAST_RESORT_RADIUS_M = 0.03
+LAST_RESORT_SPILL_CELLS = 100  # 4 cm²; ``perceive`` splits off spills of SPILL_CELLS (12 cm²)
 
 
 def ged_similarity(ged: float, n1: int, n2: int) -> float:
@@ -124,20 +125,34 @@ class GraphSequencer(Sequencer):
 
     def _last_resort(self, scene: PerceivedScene) -> list[int]:
         """With nothing else left, the unpaired pieces taken for parts of paired objects
-        (``PerceivedScene.fragments``), largest first, each spot at most ``LAST_RESORT_TRIES``
-        times: the episode would end here otherwise. A spoon dropped beside the plum on its
-        goal was taken for a piece of it and never binned (rot-clutter-sel episode 5). A piece
-        that is part of a placed object comes up with it, and the placer puts it back on its
-        goal (``LearnedPlacer._adopt_lifted``)."""
+        (``PerceivedScene.fragments``), largest first, then the smaller spills of placed
+        instances (``LAST_RESORT_SPILL_CELLS``, made instances of their own in ``scene``), each
+        spot at most ``LAST_RESORT_TRIES`` times: the episode would end here otherwise. A spoon
+        dropped beside the plum on its goal was taken for a piece of it and never binned
+        (rot-clutter-sel episode 5); a padlock the soup can set on its goal hid from the camera
+        showed only a 3-6 cm² rim, merged with the can (episode 38). A piece that is part of a
+        placed object comes up with it, and the placer puts it back on its goal
+        (``LearnedPlacer._adopt_lifted``)."""
         ws = self.cfg.workspace
+
+        def untried(mask: np.ndarray) -> np.ndarray | None:
+            xy = np.array(ws.to_world(*np.argwhere(mask).mean(axis=0)))
+            near = sum(np.hypot(*(xy - t)) < LAST_RESORT_RADIUS_M for t in self._last_resort_tried)
+            return xy if near < LAST_RESORT_TRIES else None
+
         out = []
         for i in sorted(scene.fragments, key=lambda i: -int((scene.current == i).sum())):
-            cells = np.argwhere(scene.current == i)
-            if not len(cells):
-                continue
-            xy = np.array(ws.to_world(*cells.mean(axis=0)))
-            if sum(np.hypot(*(xy - t)) < LAST_RESORT_RADIUS_M for t in self._last_resort_tried) < LAST_RESORT_TRIES:
+            mask = scene.current == i
+            if mask.any() and (xy := untried(mask)) is not None:
                 out.append((i, xy))
+        if not out:
+            pieces = spill_pieces(scene.current, scene.goal, scene.match, scene.done, LAST_RESORT_SPILL_CELLS)
+            for _, piece in sorted(pieces, key=lambda p: -int(p[1].sum())):
+                if (xy := untried(piece)) is not None:
+                    i = int(scene.current.max()) + 1
+                    scene.current = np.where(piece, i, scene.current)
+                    scene.match[i] = None
+                    out.append((i, xy))
         if out:
             self._last_resort_tried.append(out[0][1])
         return [i for i, _ in out]
