@@ -151,7 +151,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--extent-weight", type=float, nargs="+", default=[0.0, 2.0])
     ap.add_argument(
-        "--weights", nargs="+", default=[None], help="MatchNet weight folders to compare (default: the shipped ones)"
+        "--weights",
+        nargs="+",
+        default=[None],
+        help='MatchNet weight folders to compare ("" is the shipped ones, the default)',
     )
     ap.add_argument("--cache", type=Path, default=Path("runs/toppled_matching"))
     args = ap.parse_args()

@@ -60,7 +60,6 @@ def check_training_args(args) -> None:
 
 
 def cmd_train_perception(args) -> None:
-
     check_training_args(args)
     out = _writable_dir(args.out or f"runs/{args.part}")
     if args.part == "segmentation":
