@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import numpy as np
 
 from declutter.perception.data import generate, load_scene, scene_files
@@ -40,7 +42,7 @@ def test_bad_files(tmp_path):
         load_scene(bad)
 
 
-def test_knocked_over_scenes_lay_objects_on_their_side_and_keep_the_goal_upright(tmp_path):
+def test_knocked_over_scenes_lay_objects_on_their_side_and_store_their_tilt(tmp_path):
     import pytest
 
     with pytest.raises(ValueError, match="topple"):
@@ -54,3 +56,4 @@ def test_knocked_over_scenes_lay_objects_on_their_side_and_keep_the_goal_upright
 def test_several_data_folders_read_as_one(scene_data, tmp_path):
     files = scene_files(f"{scene_data},{scene_data}")
     assert len(files) == 2 * len(scene_files(scene_data))
+    assert scene_files(Path(f"{scene_data},{scene_data}")) == files  # as `train place` passes it

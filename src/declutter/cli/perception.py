@@ -10,12 +10,12 @@ def cmd_data(args) -> None:
         raise CliError(f"unknown data kind {args.kind!r}; available: segmentation")
     if args.scenes < 1:
         raise CliError(f"--scenes must be at least 1, got {args.scenes}")
+    if not 0.0 <= args.topple <= 1.0:
+        raise CliError(f"--topple must be in [0, 1], got {args.topple}")
     _check_objects(args.objects)
     from declutter.perception.data import generate
 
     out = _writable_dir(args.out)
-    if not 0.0 <= args.topple <= 1.0:
-        raise CliError(f"--topple must be in [0, 1], got {args.topple}")
     counts = generate(out, args.scenes, seed=args.seed, objects=args.objects, workers=args.workers, topple=args.topple)
     print(f"{out}: {counts['done']} written, {counts['skipped']} already there, {counts['rejected']} rejected")
 

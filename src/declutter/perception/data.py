@@ -190,9 +190,10 @@ def split_held_out(files: list[Path]) -> tuple[list[Path], list[Path]]:
 
 def scene_files(folder: str | Path) -> list[Path]:
     """The scene files of a data folder, or of several given as one comma-separated string
-    (upright and knocked-over scenes, say), folder by folder."""
-    if isinstance(folder, str) and "," in folder:
-        return [f for part in folder.split(",") if part.strip() for f in scene_files(Path(part.strip()))]
+    (upright and knocked-over scenes, say), folder by folder; a caller's ``Path`` of that
+    string reads the same (``train place`` wraps its ``--data`` in one)."""
+    if "," in str(folder):
+        return [f for part in str(folder).split(",") if part.strip() for f in scene_files(Path(part.strip()))]
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"no data folder at {folder} (make one with `declutter data segmentation`)")
