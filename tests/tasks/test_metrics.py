@@ -1,8 +1,14 @@
 import math
 
+import numpy as np
 import pytest
 
-from declutter.tasks.metrics import min_feedback_vertex_set, yaw_error_deg
+from declutter.tasks.metrics import (
+    min_feedback_vertex_set,
+    planar_rotation_error_deg,
+    quaternion_matrix,
+    yaw_error_deg,
+)
 
 
 @pytest.mark.parametrize(
@@ -22,6 +28,67 @@ def test_symmetric_rotation_error(yaw, goal, order, expected):
 
 def test_continuous_symmetry_has_no_rotation_error():
     assert math.isnan(yaw_error_deg(1.0, 2.0, 0))
+
+
+def _quat(axis, angle):
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    return (*(axis * math.sin(angle / 2)), math.cos(angle / 2))
+
+
+def _compose(q1, q2):
+    """Quaternion of the rotation q1 after q2."""
+    x1, y1, z1, w1 = q1
+    x2, y2, z2, w2 = q2
+    return (
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+    )
+
+
+# A spoon-like body: long along x, a bowl at +x makes it asymmetric end to end, thin in z.
+ROD = np.array([[x, y, z] for x in np.linspace(-0.08, 0.08, 9) for y in (-0.005, 0.005) for z in (0.0, 0.01)])
+ROD = np.vstack([ROD, [[0.09, 0.02, 0.0], [0.09, -0.02, 0.0], [0.1, 0.0, 0.0]]])
+
+
+def test_quaternion_matrix_matches_an_axis_turn():
+    r = quaternion_matrix(_quat([0, 0, 1], math.pi / 2))
+    assert r @ np.array([1.0, 0.0, 0.0]) == pytest.approx([0.0, 1.0, 0.0], abs=1e-12)
+
+
+@pytest.mark.parametrize("order", [1, 2, 4])
+@pytest.mark.parametrize("turn_deg", [0.0, 7.0, 44.0, 100.0, -170.0])
+def test_planar_rotation_of_an_upright_turn_is_the_yaw_error(order, turn_deg):
+    goal_yaw, yaw = 0.3, 0.3 + math.radians(turn_deg)
+    got = planar_rotation_error_deg(ROD, _quat([0, 0, 1], yaw), _quat([0, 0, 1], goal_yaw), order)
+    assert got == pytest.approx(yaw_error_deg(yaw, goal_yaw, order), abs=1e-6)
+
+
+def test_a_flip_along_the_long_axis_leaves_the_heading():
+    """Rolled onto its back about its handle (x) and turned 5 degrees: 5. Flipped end over end
+    (about the level axis across it): the bowl points back, 180, or none with 2-fold symmetry."""
+    goal = _quat([0, 0, 1], 0.2)
+    rolled = _compose(_quat([0, 0, 1], 0.2 + math.radians(5)), _quat([1, 0, 0], math.pi))
+    assert planar_rotation_error_deg(ROD, rolled, goal, 1) == pytest.approx(5.0, abs=0.5)
+    end_over_end = _compose(goal, _quat([0, 1, 0], math.pi))  # the bowl now points the other way
+    assert planar_rotation_error_deg(ROD, end_over_end, goal, 1) == pytest.approx(180.0, abs=1.0)
+    assert planar_rotation_error_deg(ROD, end_over_end, goal, 2) < 1.0  # the same, end for end
+
+
+def test_a_flip_about_a_slanted_level_axis_is_scored_by_the_footprint():
+    """A thin body flipped about a level axis 20 degrees off its length: its x axis's yaw is
+    mirrored 40 degrees away, and its shadow turns about as much (it is a rod: mirror = turn)."""
+    goal = _quat([0, 0, 1], 0.0)
+    axis = [math.cos(math.radians(20)), math.sin(math.radians(20)), 0.0]
+    flipped = _quat(axis, math.pi)
+    x_axis = quaternion_matrix(flipped)[:, 0]
+    assert math.degrees(math.atan2(x_axis[1], x_axis[0])) == pytest.approx(40.0, abs=1e-6)
+    assert planar_rotation_error_deg(ROD, flipped, goal, 1) == pytest.approx(40.0, abs=3.0)
+
+
+def test_continuous_symmetry_has_no_planar_rotation_error():
+    assert math.isnan(planar_rotation_error_deg(ROD, _quat([0, 0, 1], 1.0), _quat([0, 0, 1], 0.0), 0))
 
 
 def test_feedback_vertex_set():

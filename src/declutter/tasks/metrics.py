@@ -29,8 +29,49 @@ def yaw_error_deg(yaw: float, goal_yaw: float, symmetry_order: int) -> float:
     return math.degrees(min(d, period - d))
 
 
+def quaternion_matrix(quat) -> np.ndarray:
+    """3x3 rotation of a unit quaternion in PyBullet's (x, y, z, w) order."""
+    x, y, z, w = np.asarray(quat, dtype=float) / np.linalg.norm(quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def planar_rotation_error_deg(points: np.ndarray, now, goal, symmetry_order: int) -> float:
+    """Planar rotation between an object's pose now and at its goal, modulo its symmetry, in degrees:
+    the turn about the vertical that best carries the table-plane shadow of its body points
+    ``points`` (n, 3) as it lies now onto their shadow at the goal (2D Procrustes with known
+    correspondences; ``now``, ``goal``: quaternions). For an object resting as at its goal it is
+    :func:`yaw_error_deg` of the yaws, exactly for a pure turn. For one that landed upside down
+    the yaw of its x axis says nothing (a flip about any level axis is a mirror of that yaw):
+    a spoon flipped onto its back along its handle, its footprint within 1 degree of its goal's,
+    had an x-axis yaw 38 degrees off (rot episode 0, session 25). Symmetry turns are about the
+    body's own vertical (z) axis, as ``ObjectModel.symmetry`` states them."""
+    if symmetry_order == 0:
+        return math.nan
+    pts = np.asarray(points, dtype=float)
+    a = (pts @ quaternion_matrix(now).T)[:, :2]
+    a = a - a.mean(axis=0)
+    g = quaternion_matrix(goal)
+    best = math.inf
+    for k in range(symmetry_order):
+        t = 2 * math.pi * k / symmetry_order
+        turn = np.array([[math.cos(t), -math.sin(t), 0.0], [math.sin(t), math.cos(t), 0.0], [0.0, 0.0, 1.0]])
+        b = (pts @ (g @ turn).T)[:, :2]
+        b = b - b.mean(axis=0)
+        cross = float(np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]))
+        dot = float(np.sum(a * b))
+        best = min(best, abs(math.atan2(cross, dot)))
+    return math.degrees(best)
+
+
 def target_errors(world: World, ep: Episode, body: int) -> tuple[float, float]:
-    """(position error in metres, yaw error in degrees or nan)."""
+    """(position error in metres, x-axis yaw error in degrees or nan): the oracle's "needs no move"
+    and the lower bound's. Scores use :func:`filled_errors`."""
     pose, goal = world.planar_pose(body), ep.goal_poses[body]
     dist = math.hypot(pose.x - goal.x, pose.y - goal.y)
     return dist, yaw_error_deg(pose.yaw, goal.yaw, ep.model_of(body).symmetry_order)
@@ -63,13 +104,18 @@ def goal_fillers(world: World, ep: Episode) -> dict[int, int]:
 
 
 def filled_errors(world: World, ep: Episode, fillers: dict[int, int] | None = None) -> dict[int, tuple[float, float]]:
-    """Target body -> (position error m, yaw error deg or nan) of whatever fills its goal."""
+    """Target body -> (position error m, planar rotation error deg or nan, see
+    :func:`planar_rotation_error_deg`) of whatever fills its goal."""
     fillers = fillers if fillers is not None else goal_fillers(world, ep)
     out = {}
     for owner, body in fillers.items():
         pose, goal = world.planar_pose(body), ep.goal_poses[owner]
         dist = math.hypot(pose.x - goal.x, pose.y - goal.y)
-        out[owner] = (dist, yaw_error_deg(pose.yaw, goal.yaw, ep.model_of(body).symmetry_order))
+        points = world.objects[body].collision_points()
+        rot = planar_rotation_error_deg(
+            points, world.pose(body)[1], ep.goal_orientation(owner), ep.model_of(body).symmetry_order
+        )
+        out[owner] = (dist, rot)
     return out
 
 
@@ -170,12 +216,15 @@ def placements(world: World, ep: Episode) -> list[dict]:
     fillers = goal_fillers(world, ep)
     out = []
     for owner, (dist, rot) in filled_errors(world, ep, fillers).items():
+        body, goal = fillers[owner], ep.goal_poses[owner]
+        x_axis = yaw_error_deg(world.planar_pose(body).yaw, goal.yaw, ep.model_of(body).symmetry_order)
         out.append(
             {
                 "object": ep.model_of(owner).name,
                 "position_error_cm": round(dist * 100, 2),
                 "rotation_error_deg": None if math.isnan(rot) else round(rot, 1),
-                "tipped": world.tilt_deg(fillers[owner]) > 45.0,
+                "x_axis_yaw_error_deg": None if math.isnan(x_axis) else round(x_axis, 1),  # sessions 1-24's measure
+                "tipped": world.tilt_deg(body) > 45.0,
             }
         )
     return out

@@ -39,6 +39,8 @@ class Episode:
     goal_cells: dict[int, np.ndarray]
     goal_image: CameraImage
     swap_pairs: list[tuple[int, int]] = field(default_factory=list)
+    # Target body -> its settled orientation at the goal (quaternion, x y z w); without it, upright at its yaw.
+    goal_orientations: dict[int, tuple[float, float, float, float]] = field(default_factory=dict)
     clutter: float = math.nan
     density: float = 0.0
     attempts: int = 1
@@ -53,6 +55,13 @@ class Episode:
 
     def model_of(self, body: int) -> ObjectModel:
         return self.models[self.bodies.index(body)]
+
+    def goal_orientation(self, body: int) -> tuple[float, float, float, float]:
+        """Target ``body``'s orientation at its goal (quaternion, x y z w)."""
+        if body in self.goal_orientations:
+            return self.goal_orientations[body]
+        yaw = self.goal_poses[body].yaw
+        return (0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
 
 
 def episode_rng(seed: int, index: int) -> np.random.Generator:
@@ -138,6 +147,7 @@ class SceneSampler:
         world.settle()
         self._check_resting(bodies)
         goal_poses = {b: world.planar_pose(b) for b in bodies}
+        goal_orientations = {b: tuple(world.pose(b)[1]) for b in bodies}
         goal_cells = {b: fp.cells_of_points(world.surface_points(b)) for b in bodies}
         goal_image = world.render()
 
@@ -205,6 +215,7 @@ class SceneSampler:
             models=models,
             is_target=is_target,
             goal_poses=goal_poses,
+            goal_orientations=goal_orientations,
             goal_cells=goal_cells,
             goal_image=goal_image,
             swap_pairs=swap_pairs,
