@@ -123,6 +123,23 @@ def test_a_goal_settles_after_its_object_is_picked_up_near_it_twice():
     assert seq._goal_visits == {7: SETTLE_VISITS}
 
 
+def test_picking_up_a_spill_of_a_placed_object_is_counted_for_its_goal():
+    seq = _sequencer(ExactGEDScorer())
+    seq.reset(ground_truth=object())
+    goal = _map((0.6, 0.15, 0.03, 7))
+    # Target 1 placed on goal 7; 2, unpaired, was split off its instance (a spill).
+    current = _map((0.6, 0.15, 0.03, 1), (0.6, 0.2, 0.015, 2))
+    scene = PerceivedScene(current, goal, {1: 7, 2: None}, done={1}, spilled_from={2: 7})
+    ranked = seq.rank(scene)
+    assert ranked == [2]
+    seq._count_visit(scene, ranked)
+    assert seq._spill_picks == {7: 1}
+    seq._count_visit(PerceivedScene(current, goal, {1: 7, 2: None}, done={1}), ranked)
+    assert seq._spill_picks == {7: 1}  # the same instance, no spill this time: not counted
+    seq.reset(ground_truth=object())
+    assert seq._spill_picks == {}
+
+
 def test_with_nothing_else_left_the_pieces_taken_for_parts_of_placed_objects_are_tried_twice_each():
     from declutter.agents.sequencers.graph import LAST_RESORT_TRIES
 

@@ -90,8 +90,12 @@ def test_a_placed_instance_spilling_off_its_goal_gives_up_the_spill():
     current[100:120, 140:160] = 1  # ...merged with a cube beside it: 400 cells off the goal
     current[100:120, 131:134] = 1
     current[50:60, 50:60] = 2
-    out, match = split_spills(current, goal, {1: 4, 2: None}, done={1})
+    out, match, sources = split_spills(current, goal, {1: 4, 2: None}, done={1})
     assert match[1] == 4 and match[3] is None and (out == 3).sum() >= SPILL_CELLS
+    assert sources == {3: 4}  # split off the object placed on goal 4
+    # Once a spill of goal 4's object was picked up, what spills again is that object itself.
+    kept, kept_match, none = split_spills(current, goal, {1: 4, 2: None}, done={1}, whole=frozenset({4}))
+    assert kept is current and kept_match == {1: 4, 2: None} and none == {}
     assert (out == 1).sum() == 20 * 30 + 20 * 3 and (out == 2).sum() == 100  # the brick keeps its goal part
     # A spill mostly on another goal is that goal's object: left alone. So is a small one.
     lying_on = current.copy()

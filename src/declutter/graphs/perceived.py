@@ -49,6 +49,12 @@ MERGED_ROOM_CELLS = 500  # 20 cm²
 MERGED_ROOM_FIT = 0.6
 SPILL_CELLS = FRAGMENT_CELLS  # a placed instance spilling this far beyond its goal holds a neighbour
 SPILL_MARGIN = 3  # cells around a goal footprint that still count as on it
+# A spill of a goal's placed object is split off at most until one of them was picked up: one
+# that comes back after that is the object itself, lying otherwise than its goal shows. A soup can
+# put on its goal on its side spilled 2 cm past the standing can's footprint; picking the
+# "neighbour" up lifted the can, which was put back, spilled again, and at the third round the
+# matcher lost the can to a non-target plum, and the can went to the bin (rot-sel episode 54).
+SPILL_PICKS = 1
 # A goal whose object was picked up SETTLE_VISITS times from within SETTLE_RADIUS of it (and
 # so put down near it again) is settled: the object near it now counts as placed. A toppled
 # cube the matcher no longer recognises was put back 1-8 cm off its goal nine times running
@@ -72,6 +78,7 @@ class PerceivedScene:
     color: np.ndarray | None = None  # the current image on the heightmap grid (one projection for
     height: np.ndarray | None = None  # every part that decides from this frame)
     fragments: set[int] = field(default_factory=set)  # unpaired pieces of a paired object: not moved
+    spilled_from: dict[int, int] = field(default_factory=dict)  # spill instance -> goal id of the placed one
     unfilled: list[int] = field(default_factory=list)  # goal instances nothing pairs with or covers
     endgame: bool = False  # every paired object is placed (left-overs were offered the unfilled goals)
 
@@ -131,11 +138,13 @@ def perceive(
     ws: WorkspaceConfig,
     cache: dict | None = None,
     settled: frozenset[int] = frozenset(),
+    whole: frozenset[int] = frozenset(),
 ) -> PerceivedScene:
     """``cache`` (a dict the caller keeps for the episode) saves re-projecting the goal image,
     which never changes, and re-joining its pieces (per set of pieces, see ``goal_fragments``)
     at every decision. ``settled``: goal ids whose object counts as
-    placed when near them (``SETTLE_RADIUS``)."""
+    placed when near them (``SETTLE_RADIUS``); ``whole``: goal ids whose placed object keeps its
+    spill (``SPILL_PICKS``)."""
     if obs.rgb is None or obs.depth is None:
         raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
     seg = segmenter.segment_current(obs)
@@ -155,7 +164,11 @@ def perceive(
     current = view.labels
     done = placed(current, goal, match, ws, settled)
     # With the simulator's masks a spill is no merged neighbour, and a new id would be no body.
-    current, spilled = split_spills(current, goal, match, done) if segmenter.may_merge_objects else (current, match)
+    spilled_from: dict[int, int] = {}
+    if segmenter.may_merge_objects:
+        current, spilled, spilled_from = split_spills(current, goal, match, done, whole)
+    else:
+        spilled = match
     new = sorted(spilled.keys() - match.keys())
     if new:
         matcher.score_new_instances(current, new)
@@ -172,7 +185,9 @@ def perceive(
             pieces = fragments(current, match)
             unfilled = unfilled_goals(current, goal, match, pieces)
     matcher.observe_pairing(current, match)
-    return PerceivedScene(current, goal, match, done, seg, view.colour, view.height, pieces, unfilled, endgame)
+    return PerceivedScene(
+        current, goal, match, done, seg, view.colour, view.height, pieces, spilled_from, unfilled, endgame
+    )
 
 
 def goal_fragments(grid_labels: np.ndarray, current: np.ndarray) -> list[int]:
@@ -328,22 +343,30 @@ def unfilled_goals(
 
 
 def split_spills(
-    current: np.ndarray, goal: np.ndarray, match: dict[int, int | None], done: set[int]
-) -> tuple[np.ndarray, dict[int, int | None]]:
+    current: np.ndarray,
+    goal: np.ndarray,
+    match: dict[int, int | None],
+    done: set[int],
+    whole: frozenset[int] = frozenset(),
+) -> tuple[np.ndarray, dict[int, int | None], dict[int, int]]:
     """A placed object's instance that spills beyond its goal footprint by a neighbour's worth
     (``SPILL_CELLS``, its largest connected piece) holds a neighbour the segmenter merged with
     it: the spill becomes an unpaired instance of its own. A cube beside the brick on its goal
     was counted as that target, placed, and never binned (rot-sel). A spill lying mostly on
-    another goal is that goal's object and stays."""
-    out, match = current, dict(match)
+    another goal is that goal's object and stays, and so does that of an object placed on a goal
+    in ``whole`` (``SPILL_PICKS``). Returns the labels, the pairing and {spill: goal id}."""
+    out, match, sources = current, dict(match), {}
     next_id = int(current.max()) + 1
-    for _, piece in spill_pieces(current, goal, match, done, SPILL_CELLS):
+    for i, piece in spill_pieces(current, goal, match, done, SPILL_CELLS):
+        if match[i] in whole:
+            continue
         if out is current:
             out = current.copy()
         out[piece] = next_id
         match[next_id] = None
+        sources[next_id] = match[i]
         next_id += 1
-    return out, match
+    return out, match, sources
 
 
 def spill_pieces(

@@ -17,7 +17,14 @@ import numpy as np
 from declutter.agents.base import Observation, Sequencer
 from declutter.agents.graspers.masks import STRAY_BASE
 from declutter.graphs.ged import graph_edit_distance
-from declutter.graphs.perceived import SETTLE_VISITS, PerceivedScene, near_goal, perceive, spill_pieces
+from declutter.graphs.perceived import (
+    SETTLE_VISITS,
+    SPILL_PICKS,
+    PerceivedScene,
+    near_goal,
+    perceive,
+    spill_pieces,
+)
 from declutter.graphs.scene_graph import GraphConfig, SceneGraph
 from declutter.perception.base import Matcher, Segmenter, instance_ids
 from declutter.simulation.heightmap import WorkspaceConfig
@@ -100,6 +107,7 @@ class GraphSequencer(Sequencer):
         self.last_strays: np.ndarray | None = None  # the segmenter's strays of that frame
         self._perceive_cache: dict = {}
         self._goal_visits: dict[int, int] = {}  # goal id -> pick-ups from near it (SETTLE_VISITS)
+        self._spill_picks: dict[int, int] = {}  # goal id -> pick-ups of its placed object's spills
         self._last_resort_tried: list[np.ndarray] = []
 
     def reset(self, ground_truth=None) -> None:
@@ -108,11 +116,13 @@ class GraphSequencer(Sequencer):
         self.rng = np.random.default_rng(self.cfg.seed)  # every episode draws the same stream
         self._perceive_cache: dict = {}
         self._goal_visits: dict[int, int] = {}
+        self._spill_picks: dict[int, int] = {}
         self._last_resort_tried: list[np.ndarray] = []  # where _last_resort sent the grasper
 
     def order(self, obs: Observation) -> list[int]:
         settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
-        scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache, settled)
+        whole = frozenset(g for g, n in self._spill_picks.items() if n >= SPILL_PICKS)
+        scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache, settled, whole)
         self.last_image_labels, self.last_scene = scene.image_labels, scene
         ranked = self.rank(scene)
         self._count_visit(scene, ranked)
@@ -168,7 +178,11 @@ class GraphSequencer(Sequencer):
 
     def _count_visit(self, scene: PerceivedScene, ranked: list[int]) -> None:
         """The first-ranked object, if it lies near its goal, is about to be picked up from it
-        again (see ``SETTLE_VISITS``)."""
+        again (see ``SETTLE_VISITS``); if it is a placed object's spill, so is that spill
+        (``SPILL_PICKS``)."""
+        if ranked and ranked[0] in scene.spilled_from:
+            g = scene.spilled_from[ranked[0]]
+            self._spill_picks[g] = self._spill_picks.get(g, 0) + 1
         g = scene.match.get(ranked[0]) if ranked else None
         if g is not None and near_goal(scene.current == ranked[0], scene.goal == g, self.cfg.workspace):
             self._goal_visits[g] = self._goal_visits.get(g, 0) + 1
