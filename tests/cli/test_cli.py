@@ -26,3 +26,10 @@ def test_empty_objects_folder(tmp_path, capsys):
     (tmp_path / "objs").mkdir()
     assert main(["eval", "--objects", str(tmp_path / "objs"), "--episodes", "1", "--out", str(tmp_path / "o")]) == 2
     assert "no valid object URDF" in capsys.readouterr().err
+
+
+def test_the_demo_runs_the_learned_agent_by_default():
+    """The learned agent beats the oracle-free baseline parts (README, session 25)."""
+    from declutter.cli.main import build_parser
+
+    assert build_parser().parse_args(["demo"]).agent == "learned"

@@ -295,7 +295,11 @@ def build_parser() -> argparse.ArgumentParser:
     ev.set_defaults(fn=cmd_eval)
     demo = sub.add_parser("demo", help="one episode with an animation, goal and final images")
     demo.add_argument("--setting", default="rot-sel", choices=list(SETTINGS))
-    demo.add_argument("--agent", default="oracle")
+    demo.add_argument(
+        "--agent",
+        default="learned",
+        help="learned (default: it beats the oracle-free baseline parts, README) or oracle",
+    )
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--objects", default="test")
     demo.add_argument("--out", default="runs/demo")

@@ -21,7 +21,7 @@ def _save_png(path: Path, rgb: np.ndarray) -> None:
     tmp.replace(path)
 
 
-def run_demo(out: Path, setting: str = "rot-sel", seed: int = 0, objects: str = "test", agent: str = "oracle") -> dict:
+def run_demo(out: Path, setting: str = "rot-sel", seed: int = 0, objects: str = "test", agent: str = "learned") -> dict:
     """Writes episode.gif (camera view, goal inset), goal.png, final.png and metrics.json."""
     world = World()
     rec = EpisodeRecorder()
