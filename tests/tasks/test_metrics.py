@@ -76,15 +76,22 @@ def test_a_flip_along_the_long_axis_leaves_the_heading():
     assert planar_rotation_error_deg(ROD, end_over_end, goal, 2) < 1.0  # the same, end for end
 
 
-def test_a_flip_about_a_slanted_level_axis_is_scored_by_the_footprint():
-    """A thin body flipped about a level axis 20 degrees off its length: its x axis's yaw is
-    mirrored 40 degrees away, and its shadow turns about as much (it is a rod: mirror = turn)."""
-    goal = _quat([0, 0, 1], 0.0)
-    axis = [math.cos(math.radians(20)), math.sin(math.radians(20)), 0.0]
-    flipped = _quat(axis, math.pi)
-    x_axis = quaternion_matrix(flipped)[:, 0]
+def test_where_the_handle_is_not_the_x_axis_a_flip_is_scored_by_the_footprint():
+    """The rod's handle lies 20 degrees off its body's x axis (a scanned mesh's frame is
+    arbitrary). Rolled about the handle, its footprint is where it was: 0, though the x axis's
+    yaw is mirrored 40 degrees off (rot episode 0's spoon: 1.2 against 38.1). Rolled about
+    the x axis, the handle swings 40 degrees while the x axis's yaw stays put."""
+    phi = math.radians(20)
+    turn = np.array([[math.cos(phi), -math.sin(phi), 0.0], [math.sin(phi), math.cos(phi), 0.0], [0.0, 0.0, 1.0]])
+    rod = ROD @ turn.T
+    goal = (0.0, 0.0, 0.0, 1.0)
+    about_handle = _quat([math.cos(phi), math.sin(phi), 0.0], math.pi)
+    x_axis = quaternion_matrix(about_handle)[:, 0]
     assert math.degrees(math.atan2(x_axis[1], x_axis[0])) == pytest.approx(40.0, abs=1e-6)
-    assert planar_rotation_error_deg(ROD, flipped, goal, 1) == pytest.approx(40.0, abs=3.0)
+    assert planar_rotation_error_deg(rod, about_handle, goal, 1) == pytest.approx(0.0, abs=1e-6)
+    about_x = _quat([1.0, 0.0, 0.0], math.pi)
+    assert quaternion_matrix(about_x)[:, 0] == pytest.approx([1.0, 0.0, 0.0])
+    assert planar_rotation_error_deg(rod, about_x, goal, 1) == pytest.approx(40.0, abs=2.0)
 
 
 def test_continuous_symmetry_has_no_planar_rotation_error():
@@ -138,3 +145,20 @@ def test_copies_of_a_model_are_interchangeable(world, target_at, other_at, compl
     assert bool(unfinished_objects(world, ep)) is not complete
     if other_at == "goal":
         assert m.position_error_cm < 2.0  # the copy on the goal is the one judged
+
+
+def test_episode_scores_use_the_goal_orientation_and_keep_the_x_axis_yaw(world):
+    """Without a stored orientation the goal is upright at its yaw; a box turned 10 degrees on
+    its goal reads 10 by both measures, and its placement record holds both."""
+    from declutter.tasks.metrics import filled_errors, placements
+
+    ep = _two_copies_episode(world, "goal", "bin")
+    body = ep.targets[0]
+    assert ep.goal_orientation(body) == pytest.approx((0.0, 0.0, 0.0, 1.0))
+    x, y = ep.goal_poses[body].x, ep.goal_poses[body].y
+    pos, _ = world.pose(body)
+    world.p.resetBasePositionAndOrientation(body, [x, y, pos[2]], _quat([0, 0, 1], math.radians(10)))
+    assert filled_errors(world, ep)[body][1] == pytest.approx(10.0, abs=1e-6)
+    record = placements(world, ep)[0]
+    assert record["rotation_error_deg"] == pytest.approx(10.0) and record["x_axis_yaw_error_deg"] == pytest.approx(10.0)
+    assert not record["tipped"]

@@ -48,8 +48,8 @@ def planar_rotation_error_deg(points: np.ndarray, now, goal, symmetry_order: int
     correspondences; ``now``, ``goal``: quaternions). For an object resting as at its goal it is
     :func:`yaw_error_deg` of the yaws, exactly for a pure turn. For one that landed upside down
     the yaw of its x axis says nothing (a flip about any level axis is a mirror of that yaw):
-    a spoon flipped onto its back along its handle, its footprint within 1 degree of its goal's,
-    had an x-axis yaw 38 degrees off (rot episode 0, session 25). Symmetry turns are about the
+    a spoon that landed upside down, its footprint within 1 degree of its goal's, had an x-axis
+    yaw 38 degrees off (rot episode 0, session 25; a mesh's x axis need not lie along its handle). Symmetry turns are about the
     body's own vertical (z) axis, as ``ObjectModel.symmetry`` states them."""
     if symmetry_order == 0:
         return math.nan
