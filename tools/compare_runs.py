@@ -16,13 +16,14 @@ import json
 import math
 from pathlib import Path
 
+from declutter.evaluation.runner import atomic_write, read_episodes
+
 
 def load(run: Path) -> dict[int, dict]:
     path = run / "episodes.jsonl" if run.is_dir() else run
     if not path.is_file():
         raise SystemExit(f"no episodes.jsonl at {path}")
-    with path.open() as f:
-        return {r["episode"]: r for r in map(json.loads, filter(str.strip, f))}
+    return {r["episode"]: r for r in read_episodes(path)}
 
 
 def placement_mean(record: dict, key: str) -> float | None:
@@ -81,9 +82,7 @@ def main() -> None:
     for e, (a, b) in result["step_changes"].items():
         print(f"  episode {e}: {a} -> {b} steps")
     if args.json:
-        tmp = args.json.with_suffix(args.json.suffix + ".tmp")
-        tmp.write_text(json.dumps(result, indent=2) + "\n")
-        tmp.replace(args.json)
+        atomic_write(args.json, json.dumps(result, indent=2) + "\n")
 
 
 if __name__ == "__main__":
