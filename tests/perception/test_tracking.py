@@ -92,12 +92,47 @@ def test_a_far_new_instance_succeeds_only_if_it_was_the_only_one_to_come_and_go(
     assert inherit(both_gone, 0.0) == {}
 
 
+def test_a_carried_object_passes_its_goal_to_what_lies_where_the_robot_set_it_down():
+    # rot-clutter-sel episode 10: set down off most of its goal (upside down), while a neighbour
+    # the grasp knocked lies nearer to where it was.
+    now = grid((5, (5, 40, 6, 12)), (6, (15, 5, 8, 8)), (8, (40, 40, 8, 8)))
+    assert inherit(now, 0.0) == {(7, 6): 1.4}  # by the rules for objects that moved by themselves
+    carried = {0: (8, 45)}  # the place point, inside instance 5
+    args = ({0: 7, 1: None}, {0: 1.4}, {7: {99: 0.0}}, GOAL, 0.5, CFG)
+    assert inherited_pairings(now, BEFORE, *args, carried=carried) == {(7, 5): 1.4}
+    # Even while another instance looks like its goal as much as it did.
+    looks = {7: {6: 1.3, 5: 0.2}}
+    assert inherited_pairings(now, BEFORE, args[0], args[1], looks, GOAL, 0.5, CFG) == {}
+    assert inherited_pairings(now, BEFORE, args[0], args[1], looks, GOAL, 0.5, CFG, carried=carried) == {(7, 5): 1.4}
+    # Nothing new near the place point (it rolled away): the old rules again.
+    assert inherited_pairings(now, BEFORE, *args, carried={0: (60, 5)}) == {(7, 6): 1.4}
+    # Off, the place point is not used.
+    off = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None, carried_radius_cells=None)
+    assert inherited_pairings(now, BEFORE, *args[:-1], off, carried=carried) == {(7, 6): 1.4}
+
+
 def _matcher() -> LearnedMatcher:
     matcher = LearnedMatcher.__new__(LearnedMatcher)
     matcher.cfg = MatcherConfig(still_iou=0.5, still_bonus=0.5, tracking=CFG)
     matcher._goal, matcher.last, matcher._inherited, matcher._previous = ("goal", None, None), {}, {}, None
-    matcher._previous_looks, matcher._looks_now = {}, {}
+    matcher._previous_looks, matcher._looks_now, matcher._carried = {}, {}, {}
     return matcher
+
+
+def test_the_matcher_uses_where_the_robot_set_an_object_down_for_the_next_frame_only():
+    matcher = _matcher()
+    z = np.zeros((64, 64))
+    goal_scene = TopDownScene(z, z, GOAL)
+    matcher.last = {"similarity": np.array([[1.4, 0.1]]), "goal_ids": [7], "ids": [0, 1]}
+    matcher.observe_pairing(BEFORE, {0: 7, 1: None})
+    matcher.observe_carried(0, (8, 45))
+    now = grid((5, (5, 40, 6, 12)), (6, (15, 5, 8, 8)), (8, (40, 40, 8, 8)))
+    similarity = np.array([[0.0, 0.0, 0.0]])
+    scored = similarity.copy()
+    matcher._inherit(scored, similarity, TopDownScene(z, z, now), goal_scene, [7], [5, 6, 8])
+    assert matcher._inherited == {(7, 5): 1.4}
+    matcher.observe_pairing(now, {5: 7, 6: None, 8: None})
+    assert matcher._carried == {}
 
 
 def test_the_matcher_keeps_a_knocked_objects_pairing_frame_after_frame():

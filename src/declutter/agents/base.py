@@ -90,15 +90,20 @@ class ModularAgent(Agent):
         parts = (sequencer, grasper, placer)
         self.needs_images = any(getattr(p, "needs_images", True) for p in parts)
         self.uses_ground_truth = any(getattr(p, "uses_ground_truth", False) for p in parts)
+        self._grasped, self._placing = None, None
 
     def reset(self, ground_truth=None) -> None:
         for part in (self.sequencer, self.grasper, self.placer):
             if hasattr(part, "reset"):
                 part.reset(ground_truth)
+        self._grasped, self._placing = None, None  # the object in the hand; the place last planned for it
 
     def act(self, obs: Observation) -> Action:
         if obs.holding:
-            return self.placer.plan(obs)
+            action = self.placer.plan(obs)
+            self._placing = action if action.primitive == "place" else None
+            return action
+        self._report_carried(obs)
         candidates = self.sequencer.order(obs)
         if getattr(self.grasper, "chooses_push", False):  # it weighs push against grasp itself
             for obj in candidates:
@@ -120,4 +125,15 @@ class ModularAgent(Agent):
         """A placer that works from pixels remembers what the robot saw as it grasped."""
         if action.primitive == "grasp" and hasattr(self.placer, "observe_grasp"):
             action = self.placer.observe_grasp(obs, obj, action) or action
+        self._grasped = obj if action.primitive == "grasp" else None
         return action
+
+    def _report_carried(self, obs: Observation) -> None:
+        """After a place the robot itself reports done (``Observation.last_outcome``), tell the
+        sequencer where it set the grasped object down: its own move, not the simulator's state."""
+        placing, obj = self._placing, self._grasped
+        self._placing, self._grasped = None, None
+        if placing is None or obj is None or obs.last_outcome != "ok":
+            return
+        if hasattr(self.sequencer, "observe_carried"):
+            self.sequencer.observe_carried(obj, (placing.x, placing.y))

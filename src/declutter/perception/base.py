@@ -63,6 +63,11 @@ class Matcher(ABC):
         """The caller's final pairing of the last :meth:`match`'s frame (``labels``: its
         top-down instance map), for a matcher that keeps unmoved objects' pairings."""
 
+    def observe_carried(self, instance: int, cell: tuple[int, int]) -> None:
+        """The robot carried ``instance`` of the last observed pairing and set it down over the
+        top-down grid ``cell`` (row, col): what the robot knows of its own move, for a matcher that
+        tracks objects whose look changed. Nothing to do by default."""
+
     def pair_new_instances(self, match: dict[int, int | None], new: list[int], keep: set[int]) -> dict[int, int | None]:
         """``match`` with each of the ``new`` instances (scored by :meth:`score_new_instances`)
         paired with the goal it resembles most, if it resembles it more than what is paired with

@@ -167,6 +167,14 @@ class GraphSequencer(Sequencer):
             self._last_resort_tried.append(out[0][1])
         return [i for i, _ in out]
 
+    def observe_carried(self, i: int, xy: tuple[float, float]) -> None:
+        """Object ``i`` of the last decision was carried and set down with the grasp point over
+        ``xy`` (world, m): the matcher passes its pairing to what lies there now."""
+        scene = self.last_scene
+        if scene is None or i >= STRAY_BASE or not (scene.current == i).any():
+            return
+        self.matcher.observe_carried(i, self.cfg.workspace.to_pixel(*xy))
+
     def image_mask(self, i: int) -> np.ndarray:
         """(H, W) bool: the camera pixels of object ``i`` of the last decision's order, an
         instance of its segmentation or stray ``i - STRAY_BASE``."""

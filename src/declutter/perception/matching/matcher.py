@@ -99,12 +99,14 @@ class LearnedMatcher(Matcher):
         self._previous_looks: dict[int, np.ndarray] = {}  # the last pairing's descriptors (same_look)
         self._looks_now: dict[int, np.ndarray] = {}
         self._inherited: dict[tuple[int, int], float] = {}  # this frame's (goal, instance): similarity passed on
+        self._carried: dict[int, tuple[int, int]] = {}  # last pairing's instance -> grid cell it was set down over
 
     def reset(self, ground_truth=None) -> None:
         self._goal = (None, None, None)
         self._previous = None
         self._previous_looks, self._looks_now = {}, {}
         self._inherited = {}
+        self._carried = {}
 
     def observe_pairing(self, labels: np.ndarray, match: dict[int, int | None]) -> None:
         """The caller's final pairing of this frame's top-down ``labels`` (after its own
@@ -127,6 +129,11 @@ class LearnedMatcher(Matcher):
                 claims[i] = look
         self._previous = (self._goal[0], labels.copy(), dict(match), claims)
         self._previous_looks = self._descriptors(labels)
+        self._carried = {}
+
+    def observe_carried(self, instance: int, cell: tuple[int, int]) -> None:
+        """Kept for the next :meth:`match` only (``tracking.inherited_pairings``'s ``carried``)."""
+        self._carried[int(instance)] = (int(cell[0]), int(cell[1]))
 
     def _descriptors(self, labels: np.ndarray) -> dict[int, np.ndarray]:
         """{instance: MatchNet descriptor} of ``labels`` over the last :meth:`match`'s maps, for tracking
@@ -187,6 +194,7 @@ class LearnedMatcher(Matcher):
             self.cfg.still_iou,
             self.cfg.tracking,
             self._appearance(),
+            self._carried,
         )
         col, row = {i: k for k, i in enumerate(c_ids)}, {g: r for r, g in enumerate(g_ids)}
         for (g, i), look in found.items():

@@ -44,6 +44,13 @@ class TrackingConfig:
     # rot-sel and rot-swap-sel the same; rot-swap-clutter-sel 15 against 16 (with the buffers'
     # blind-spot rule; episode 23 lost after an 8 mm buffer shift, traced). On since session 23.
     same_look: float | None = 0.8
+    # The robot knows where it set an object down: an object carried and placed passes its
+    # pairing to the new instance nearest the place point, within this many cells, before the
+    # rules for objects that moved by themselves. By those, a screwdriver set on its goal and
+    # landed upside down was no longer recognised; a plum the grasp had knocked 8 cm took its
+    # goal as the nearest new instance to where the screwdriver had lain, and the screwdriver,
+    # unpaired on its own goal, went to the bin (rot-clutter-sel episode 10). None: off.
+    carried_radius_cells: int | None = 20  # 4 cm on the 2 mm grid
 
 
 def _joint_counts(labels: np.ndarray, before: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
@@ -75,6 +82,7 @@ def inherited_pairings(
     still_iou: float,
     cfg: TrackingConfig,
     appearance: dict[tuple[int, int], float] | None = None,
+    carried: dict[int, tuple[int, int]] | None = None,
 ) -> dict[tuple[int, int], float]:
     """{(goal, instance now): similarity} for goals that lost sight of an object of theirs.
 
@@ -96,6 +104,11 @@ def inherited_pairings(
     do not count as the goal still seeing its object unless they were paired with the same
     goal (pieces of one object); nor do unmoved instances paired with another goal (a copy of
     the lost object's model, placed on its own goal, looks as it did).
+
+    ``carried``: {instance before: grid cell (row, col)} of an object the robot carried and set
+    down there since; its successor is the new instance nearest that cell
+    (``cfg.carried_radius_cells``), whatever its goal sees now and whatever was re-identified
+    as it by look.
     """
     iou = overlaps(labels, before)
     merged = _merged_into(labels, before, cfg.merged_share)
@@ -114,14 +127,23 @@ def inherited_pairings(
         others = {i for i, k in known.items() if k != j and paired.get(k) != g}
         if cfg.same_look is not None:  # and unmoved ones paired with another goal (a copy of j's model)
             others |= {i for i, k in still if paired.get(k) not in (None, g)}
-        seen = [v for i, v in looks[g].items() if i not in partners and i not in others]
-        if seen and max(seen) >= claims[j] - cfg.drop:
-            continue
-        if j in merged and _beside_a_placed_one(labels, before, j, merged[j], g, goal_labels):
-            continue
-        same = [(iou[(i, k)], i) for i, k in still if k == j]
         itself = [i for i, k in known.items() if k == j]
-        if same:
+        # Set down by the robot: what lies there is it, however much something else looks like
+        # its goal or like it now. In episode 10 the screwdriver's instance had held the plum
+        # beside it too; the grasp knocked the plum away, and the plum, re-identified by look as
+        # that instance, scored 1.34 against the screwdriver's goal, the screwdriver put there
+        # upside down 0.73.
+        put = _carried_successor(labels, j, new, others, carried, cfg)
+        if put is None:
+            seen = [v for i, v in looks[g].items() if i not in partners and i not in others]
+            if seen and max(seen) >= claims[j] - cfg.drop:
+                continue
+            if j in merged and _beside_a_placed_one(labels, before, j, merged[j], g, goal_labels):
+                continue
+        same = [(iou[(i, k)], i) for i, k in still if k == j]
+        if put is not None:
+            succ = put
+        elif same:
             succ = max(same)[1]
         elif itself:
             succ = itself[0]
@@ -163,6 +185,25 @@ def _beside_a_placed_one(labels, before, j: int, i: int, g: int, goal_labels: np
     """Whether what instance ``i`` holds beyond ``j``'s old footprint lies mostly on another goal:
     an object put on its goal beside ``j``, which the segmenter merged with it."""
     return _on_another_goal((labels == i) & (before != j), g, goal_labels, 0.5)
+
+
+def _carried_successor(labels, j, new, others, carried, cfg) -> int | None:
+    """The new instance (not another object's) nearest the cell where the robot set ``j`` down,
+    within ``cfg.carried_radius_cells``; None if ``j`` was not carried or nothing new is near."""
+    if not carried or j not in carried or cfg.carried_radius_cells is None:
+        return None
+    r, c = carried[j]
+    best = None
+    for i in new:
+        if i in others:
+            continue
+        cells = np.argwhere(labels == i)
+        if not len(cells):
+            continue
+        d = float(np.min(np.hypot(cells[:, 0] - r, cells[:, 1] - c)))
+        if d <= cfg.carried_radius_cells and (best is None or d < best[0]):
+            best = (d, i)
+    return None if best is None else best[1]
 
 
 def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int | None:
