@@ -55,6 +55,13 @@ SPILL_MARGIN = 3  # cells around a goal footprint that still count as on it
 # "neighbour" up lifted the can, which was put back, spilled again, and at the third round the
 # matcher lost the can to a non-target plum, and the can went to the bin (rot-sel episode 54).
 SPILL_PICKS = 1
+# ... nor is the spill of the object the robot has just set down, if the spill lies on what was
+# free table before (this share of its cells, ``SetDown``): a neighbour merged with it was there
+# already. A soup can put on its goal landed lying, 2 cm off; its spill was split off as an
+# unpaired object, picking that up lifted the can, and the can went to the bin (rot-sel episode
+# 76 of seed 1).
+SET_DOWN_FREE_SHARE = 0.8
+SET_DOWN_RADIUS_CELLS = 20  # 4 cm: the placed instance holds a cell this near the place point
 # A goal whose object was picked up SETTLE_VISITS times from within SETTLE_RADIUS of it (and
 # so put down near it again) is settled: the object near it now counts as placed. A toppled
 # cube the matcher no longer recognises was put back 1-8 cm off its goal nine times running
@@ -66,6 +73,28 @@ SETTLE_VISITS = 2
 def covers(mask: np.ndarray, goal: np.ndarray) -> bool:
     """Whether ``mask`` covers enough of a goal footprint to take it."""
     return int((mask & goal).sum()) >= max(BLOCKED_MIN, BLOCKED_FRACTION * int(goal.sum()))
+
+
+@dataclass(frozen=True)
+class SetDown:
+    """Where the robot has just set an object down (grid cell of the place point), and the
+    grid cells that were free table (no instance) in the frame it was grasped from."""
+
+    cell: tuple[int, int]
+    free_before: np.ndarray
+
+    def holds(self, footprint: np.ndarray) -> bool:
+        """Whether ``footprint`` (a mask) has a cell within ``SET_DOWN_RADIUS_CELLS`` of the place point."""
+        cells = np.argwhere(footprint)
+        if not len(cells):
+            return False
+        d = np.hypot(cells[:, 0] - self.cell[0], cells[:, 1] - self.cell[1])
+        return float(d.min()) <= SET_DOWN_RADIUS_CELLS
+
+    def on_free_table(self, piece: np.ndarray) -> bool:
+        """Whether ``SET_DOWN_FREE_SHARE`` of ``piece`` lay on free table before."""
+        n = int(piece.sum())
+        return n > 0 and (piece & self.free_before).sum() >= SET_DOWN_FREE_SHARE * n
 
 
 @dataclass
@@ -139,12 +168,14 @@ def perceive(
     cache: dict | None = None,
     settled: frozenset[int] = frozenset(),
     whole: frozenset[int] = frozenset(),
+    set_down: SetDown | None = None,
 ) -> PerceivedScene:
     """``cache`` (a dict the caller keeps for the episode) saves re-projecting the goal image,
     which never changes, and re-joining its pieces (per set of pieces, see ``goal_fragments``)
     at every decision. ``settled``: goal ids whose object counts as
     placed when near them (``SETTLE_RADIUS``); ``whole``: goal ids whose placed object keeps its
-    spill (``SPILL_PICKS``)."""
+    spill (``SPILL_PICKS``); ``set_down``: the object the robot has just set down, which keeps its
+    spill on free table (``SET_DOWN_FREE_SHARE``)."""
     if obs.rgb is None or obs.depth is None:
         raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
     seg = segmenter.segment_current(obs)
@@ -166,7 +197,7 @@ def perceive(
     # With the simulator's masks a spill is no merged neighbour, and a new id would be no body.
     spilled_from: dict[int, int] = {}
     if segmenter.may_merge_objects:
-        current, spilled, spilled_from = split_spills(current, goal, match, done, whole)
+        current, spilled, spilled_from = split_spills(current, goal, match, done, whole, set_down)
     else:
         spilled = match
     new = sorted(spilled.keys() - match.keys())
@@ -348,17 +379,21 @@ def split_spills(
     match: dict[int, int | None],
     done: set[int],
     whole: frozenset[int] = frozenset(),
+    set_down: SetDown | None = None,
 ) -> tuple[np.ndarray, dict[int, int | None], dict[int, int]]:
     """A placed object's instance that spills beyond its goal footprint by a neighbour's worth
     (``SPILL_CELLS``, its largest connected piece) holds a neighbour the segmenter merged with
     it: the spill becomes an unpaired instance of its own. A cube beside the brick on its goal
     was counted as that target, placed, and never binned (rot-sel). A spill lying mostly on
     another goal is that goal's object and stays, and so does that of an object placed on a goal
-    in ``whole`` (``SPILL_PICKS``). Returns the labels, the pairing and {spill: goal id}."""
+    in ``whole`` (``SPILL_PICKS``), and that of the object just set down where the spill lies on
+    free table (``set_down``). Returns the labels, the pairing and {spill: goal id}."""
     out, match, sources = current, dict(match), {}
     next_id = int(current.max()) + 1
     for i, piece in spill_pieces(current, goal, match, done, SPILL_CELLS):
         if match[i] in whole:
+            continue
+        if set_down is not None and set_down.on_free_table(piece) and set_down.holds(current == i):
             continue
         if out is current:
             out = current.copy()

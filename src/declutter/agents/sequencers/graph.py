@@ -21,6 +21,7 @@ from declutter.graphs.perceived import (
     SETTLE_VISITS,
     SPILL_PICKS,
     PerceivedScene,
+    SetDown,
     near_goal,
     perceive,
     spill_pieces,
@@ -109,6 +110,7 @@ class GraphSequencer(Sequencer):
         self._goal_visits: dict[int, int] = {}  # goal id -> pick-ups from near it (SETTLE_VISITS)
         self._spill_picks: dict[int, int] = {}  # goal id -> pick-ups of its placed object's spills
         self._last_resort_tried: list[np.ndarray] = []
+        self._set_down: SetDown | None = None
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
@@ -118,11 +120,15 @@ class GraphSequencer(Sequencer):
         self._goal_visits: dict[int, int] = {}
         self._spill_picks: dict[int, int] = {}
         self._last_resort_tried: list[np.ndarray] = []  # where _last_resort sent the grasper
+        self._set_down: SetDown | None = None  # the object just set down, for the next perceive
 
     def order(self, obs: Observation) -> list[int]:
         settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
         whole = frozenset(g for g, n in self._spill_picks.items() if n >= SPILL_PICKS)
-        scene = perceive(obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache, settled, whole)
+        set_down, self._set_down = self._set_down, None
+        scene = perceive(
+            obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache, settled, whole, set_down
+        )
         self.last_image_labels, self.last_scene = scene.image_labels, scene
         ranked = self.rank(scene)
         self._count_visit(scene, ranked)
@@ -169,11 +175,14 @@ class GraphSequencer(Sequencer):
 
     def observe_carried(self, i: int, xy: tuple[float, float]) -> None:
         """Object ``i`` of the last decision was carried and set down with the grasp point over
-        ``xy`` (world, m): the matcher passes its pairing to what lies there now."""
+        ``xy`` (world, m): the matcher passes its pairing to what lies there now, and its spill on
+        what was free table stays part of it (``graphs.perceived.SetDown``)."""
         scene = self.last_scene
         if scene is None or i >= STRAY_BASE or not (scene.current == i).any():
             return
-        self.matcher.observe_carried(i, self.cfg.workspace.to_pixel(*xy))
+        cell = self.cfg.workspace.to_pixel(*xy)
+        self.matcher.observe_carried(i, cell)
+        self._set_down = SetDown(cell, (scene.current < 0) | (scene.current == i))
 
     def image_mask(self, i: int) -> np.ndarray:
         """(H, W) bool: the camera pixels of object ``i`` of the last decision's order, an
