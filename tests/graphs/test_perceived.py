@@ -170,3 +170,31 @@ def test_a_small_goal_piece_near_a_goal_object_is_a_fragment_even_when_the_curre
     new_image, new_grid = absorb_goal_fragments(image, grid, [1])
     assert (new_image[10:30, 26:28] == 0).all() and (new_grid[0:30, 26:30] == 0).all()
     assert (new_grid[100:110, 100:112] == 2).all() and (new_image[50:55, 70:75] == 2).all()
+
+
+def test_the_spill_of_an_object_just_set_down_on_free_table_stays_part_of_it():
+    from declutter.graphs.perceived import SetDown, split_spills
+
+    current = np.full((256, 256), -1, np.int32)
+    goal = np.full((256, 256), -1, np.int32)
+    goal[100:120, 100:130] = 4
+    current[100:120, 100:160] = 1  # a can set down lying on its goal, 30 columns past it
+    before = np.full((256, 256), -1, np.int32)
+    before[30:50, 30:60] = 1  # where it was grasped from; the place spot was free table
+    set_down = SetDown((110, 115), (before < 0) | (before == 1))
+    kept, kept_match, none = split_spills(current, goal, {1: 4}, done={1}, set_down=set_down)
+    assert kept is current and kept_match == {1: 4} and none == {}
+    # A neighbour stood where the spill is: that is a merged neighbour, split off.
+    before[100:120, 140:160] = 2
+    occupied = SetDown((110, 115), (before < 0) | (before == 1))
+    _, match, sources = split_spills(current, goal, {1: 4}, done={1}, set_down=occupied)
+    assert sources == {2: 4} and match[2] is None
+    # Set down elsewhere (the place point is far from this instance): split off as before.
+    far = SetDown((200, 200), (before < 0) | (before == 1))
+    assert split_spills(current, goal, {1: 4}, done={1}, set_down=far)[2] == {2: 4}
+    # Later frames: the footprint it had when set down keeps its spill; growth beyond it does not.
+    own = {4: current == 1}
+    assert split_spills(current, goal, {1: 4}, done={1}, own=own)[2] == {}
+    grown = current.copy()
+    grown[100:120, 160:190] = 1  # a neighbour knocked against it and merged
+    assert split_spills(grown, goal, {1: 4}, done={1}, own=own)[2] == {2: 4}

@@ -83,13 +83,22 @@ class SetDown:
     cell: tuple[int, int]
     free_before: np.ndarray
 
-    def holds(self, footprint: np.ndarray) -> bool:
-        """Whether ``footprint`` (a mask) has a cell within ``SET_DOWN_RADIUS_CELLS`` of the place point."""
+    def distance(self, footprint: np.ndarray) -> float:
+        """Cells from the place point to the nearest cell of ``footprint`` (a mask); inf if empty."""
         cells = np.argwhere(footprint)
         if not len(cells):
-            return False
-        d = np.hypot(cells[:, 0] - self.cell[0], cells[:, 1] - self.cell[1])
-        return float(d.min()) <= SET_DOWN_RADIUS_CELLS
+            return float("inf")
+        return float(np.hypot(cells[:, 0] - self.cell[0], cells[:, 1] - self.cell[1]).min())
+
+    def holds(self, footprint: np.ndarray) -> bool:
+        """Whether ``footprint`` has a cell within ``SET_DOWN_RADIUS_CELLS`` of the place point."""
+        return self.distance(footprint) <= SET_DOWN_RADIUS_CELLS
+
+    def placed_instance(self, scene: PerceivedScene) -> int | None:
+        """The placed, paired instance of ``scene`` nearest the place point, if it holds it."""
+        near = [(self.distance(scene.current == i), i) for i in scene.done if scene.match.get(i) is not None]
+        near = [(d, i) for d, i in near if d <= SET_DOWN_RADIUS_CELLS]
+        return min(near)[1] if near else None
 
     def on_free_table(self, piece: np.ndarray) -> bool:
         """Whether ``SET_DOWN_FREE_SHARE`` of ``piece`` lay on free table before."""
@@ -169,13 +178,15 @@ def perceive(
     settled: frozenset[int] = frozenset(),
     whole: frozenset[int] = frozenset(),
     set_down: SetDown | None = None,
+    own: dict[int, np.ndarray] | None = None,
 ) -> PerceivedScene:
     """``cache`` (a dict the caller keeps for the episode) saves re-projecting the goal image,
     which never changes, and re-joining its pieces (per set of pieces, see ``goal_fragments``)
     at every decision. ``settled``: goal ids whose object counts as
     placed when near them (``SETTLE_RADIUS``); ``whole``: goal ids whose placed object keeps its
     spill (``SPILL_PICKS``); ``set_down``: the object the robot has just set down, which keeps its
-    spill on free table (``SET_DOWN_FREE_SHARE``)."""
+    spill on free table (``SET_DOWN_FREE_SHARE``); ``own``: {goal id: footprint of the object the
+    robot set down for it then}, whose spill stays as long as it lies inside that footprint."""
     if obs.rgb is None or obs.depth is None:
         raise ValueError("graph sequencing needs the current RGB-D image; this observation has none")
     seg = segmenter.segment_current(obs)
@@ -197,7 +208,7 @@ def perceive(
     # With the simulator's masks a spill is no merged neighbour, and a new id would be no body.
     spilled_from: dict[int, int] = {}
     if segmenter.may_merge_objects:
-        current, spilled, spilled_from = split_spills(current, goal, match, done, whole, set_down)
+        current, spilled, spilled_from = split_spills(current, goal, match, done, whole, set_down, own)
     else:
         spilled = match
     new = sorted(spilled.keys() - match.keys())
@@ -380,6 +391,7 @@ def split_spills(
     done: set[int],
     whole: frozenset[int] = frozenset(),
     set_down: SetDown | None = None,
+    own: dict[int, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, dict[int, int | None], dict[int, int]]:
     """A placed object's instance that spills beyond its goal footprint by a neighbour's worth
     (``SPILL_CELLS``, its largest connected piece) holds a neighbour the segmenter merged with
@@ -387,13 +399,16 @@ def split_spills(
     was counted as that target, placed, and never binned (rot-sel). A spill lying mostly on
     another goal is that goal's object and stays, and so does that of an object placed on a goal
     in ``whole`` (``SPILL_PICKS``), and that of the object just set down where the spill lies on
-    free table (``set_down``). Returns the labels, the pairing and {spill: goal id}."""
+    free table (``set_down``) or inside the footprint it had when the robot set it down there
+    (``own``, {goal id: footprint}). Returns the labels, the pairing and {spill: goal id}."""
     out, match, sources = current, dict(match), {}
     next_id = int(current.max()) + 1
     for i, piece in spill_pieces(current, goal, match, done, SPILL_CELLS):
         if match[i] in whole:
             continue
         if set_down is not None and set_down.on_free_table(piece) and set_down.holds(current == i):
+            continue
+        if own and match[i] in own and _inside(piece, own[match[i]]):
             continue
         if out is current:
             out = current.copy()
@@ -402,6 +417,12 @@ def split_spills(
         sources[next_id] = match[i]
         next_id += 1
     return out, match, sources
+
+
+def _inside(piece: np.ndarray, footprint: np.ndarray) -> bool:
+    """Whether ``SET_DOWN_FREE_SHARE`` of ``piece`` lies within ``footprint`` grown by ``SPILL_MARGIN``."""
+    grown = ndimage.binary_dilation(footprint, iterations=SPILL_MARGIN)
+    return (piece & grown).sum() >= SET_DOWN_FREE_SHARE * piece.sum()
 
 
 def spill_pieces(

@@ -111,6 +111,7 @@ class GraphSequencer(Sequencer):
         self._spill_picks: dict[int, int] = {}  # goal id -> pick-ups of its placed object's spills
         self._last_resort_tried: list[np.ndarray] = []
         self._set_down: SetDown | None = None
+        self._own: dict[int, np.ndarray] = {}
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
@@ -121,14 +122,25 @@ class GraphSequencer(Sequencer):
         self._spill_picks: dict[int, int] = {}
         self._last_resort_tried: list[np.ndarray] = []  # where _last_resort sent the grasper
         self._set_down: SetDown | None = None  # the object just set down, for the next perceive
+        self._own: dict[int, np.ndarray] = {}  # goal id -> footprint of its object as the robot set it down
 
     def order(self, obs: Observation) -> list[int]:
         settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
         whole = frozenset(g for g, n in self._spill_picks.items() if n >= SPILL_PICKS)
         set_down, self._set_down = self._set_down, None
         scene = perceive(
-            obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache, settled, whole, set_down
+            obs,
+            self.segmenter,
+            self.matcher,
+            self.cfg.workspace,
+            self._perceive_cache,
+            settled,
+            whole,
+            set_down,
+            self._own,
         )
+        if set_down is not None and (i := set_down.placed_instance(scene)) is not None:
+            self._own[scene.match[i]] = scene.current == i
         self.last_image_labels, self.last_scene = scene.image_labels, scene
         ranked = self.rank(scene)
         self._count_visit(scene, ranked)
@@ -180,6 +192,7 @@ class GraphSequencer(Sequencer):
         scene = self.last_scene
         if scene is None or i >= STRAY_BASE or not (scene.current == i).any():
             return
+        self._own.pop(scene.match.get(i), None)  # it lies elsewhere now
         cell = self.cfg.workspace.to_pixel(*xy)
         self.matcher.observe_carried(i, cell)
         self._set_down = SetDown(cell, (scene.current < 0) | (scene.current == i))
