@@ -179,3 +179,22 @@ def test_last_resort_then_takes_the_small_spill_of_a_placed_instance_as_an_objec
     for _ in range(LAST_RESORT_TRIES - 1):
         assert len(seq._last_resort(frame())) == 1
     assert seq._last_resort(frame()) == []
+
+
+def test_an_object_carried_and_set_down_is_reported_with_the_table_free_before():
+    seq = _sequencer(ExactGEDScorer())
+    seq.reset(ground_truth=object())
+    goal = _map((0.6, 0.15, 0.03, 7))
+    before = _map((0.4, 0.0, 0.03, 1), (0.5, -0.1, 0.02, 2))
+    seq.last_scene = PerceivedScene(before, goal, {1: 7, 2: None}, done=set())
+    seq._own = {7: before == 1}
+    seq.observe_carried(1, (0.6, 0.15))
+    assert seq._own == {}  # it lies elsewhere now
+    down = seq._set_down
+    assert down.cell == WS.to_pixel(0.6, 0.15)
+    assert down.free_before[WS.to_pixel(0.4, 0.0)] and not down.free_before[WS.to_pixel(0.5, -0.1)]
+    after = PerceivedScene(_map((0.6, 0.15, 0.03, 4), (0.5, -0.1, 0.02, 2)), goal, {4: 7, 2: None}, done={4})
+    assert down.placed_instance(after) == 4
+    assert down.placed_instance(PerceivedScene(after.current, goal, {4: 7, 2: None}, done=set())) is None
+    seq.observe_carried(3, (0.6, 0.15))  # no such instance: nothing is reported
+    assert seq._set_down is down
