@@ -7,7 +7,7 @@ simulator's poses are read for the figures only. Grasps use the agent's height r
 from the object's centre in a random direction; the place goes to a random free spot and turn.
 
     python tools/tilt_in_hand.py --object 005_tomato_soup_can --offsets 0 0.015 0.025 \
-        --deeper 0 0.02 --trials 12 --out runs/tilt-in-hand.json
+        --deeper 0 0.02 --trials 12 [--centring none|along] --out runs/tilt-in-hand.json
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from declutter.evaluation.runner import atomic_write
+from declutter.policies.push_grasp.policy import centred_grasp
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.primitives import Primitives, grasp_height_for_top
 from declutter.simulation.world import World
@@ -28,7 +29,15 @@ from declutter.simulation.world import World
 TIPPED_DEG = 30.0  # an object this far off its resting tilt lies otherwise than it stood
 
 
-def trial(world: World, model, rng: np.random.Generator, offset: float, deeper: float) -> dict:
+def centre_from_image(world: World, x: float, y: float, yaw: float) -> tuple[float, float]:
+    """The agent's grasp centring (``centred_grasp``) on what the camera shows: the cells of the
+    rendered heightmap more than 1 cm above the table (the object is alone)."""
+    ws = world.cfg.workspace
+    _, height = world.heightmap(world.render())
+    return centred_grasp(ws.mask_xy(height > 0.01), x, y, yaw)
+
+
+def trial(world: World, model, rng: np.random.Generator, offset: float, deeper: float, centring: str) -> dict:
     world.reset_scene()
     x0, y0 = rng.uniform(0.35, 0.65), rng.uniform(-0.15, 0.15)
     body = world.add_object(model, x0, y0, rng.uniform(0, 2 * math.pi))
@@ -39,6 +48,8 @@ def trial(world: World, model, rng: np.random.Generator, offset: float, deeper: 
     centre = world.pose(body)[0]
     a, yaw = rng.uniform(0, 2 * math.pi), rng.uniform(0, math.pi)
     gx, gy = centre[0] + offset * math.cos(a), centre[1] + offset * math.sin(a)
+    if centring == "along":
+        gx, gy = centre_from_image(world, gx, gy, yaw)
     grasp = prim.grasp(gx, gy, yaw, grasp_height_for_top(top) - deeper)
     out = {"grasp": grasp.reason, "rest_tilt_deg": rest_tilt}
     if not grasp.success:
@@ -59,6 +70,12 @@ def main() -> None:
     ap.add_argument("--offsets", type=float, nargs="+", default=[0.0, 0.015, 0.025])
     ap.add_argument("--deeper", type=float, nargs="+", default=[0.0, 0.02])
     ap.add_argument("--trials", type=int, default=12)
+    ap.add_argument(
+        "--centring",
+        choices=("none", "along"),
+        default="none",
+        help="along: slide the grasp along its closing axis to the middle of the object, as the learned grasper does",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None, help="JSON file for the figures")
     args = ap.parse_args()
@@ -69,12 +86,13 @@ def main() -> None:
     rows = []
     for k, (deeper, offset) in enumerate(itertools.product(args.deeper, args.offsets)):
         rng = np.random.default_rng([args.seed, k])
-        trials = [trial(world, models[args.object], rng, offset, deeper) for _ in range(args.trials)]
+        trials = [trial(world, models[args.object], rng, offset, deeper, args.centring) for _ in range(args.trials)]
         held = [t for t in trials if t["grasp"] == "ok"]
         placed = [t for t in held if t.get("place") == "ok"]
         row = {
             "offset_m": offset,
             "deeper_m": deeper,
+            "centring": args.centring,
             "trials": len(trials),
             "grasped": len(held),
             "placed": len(placed),
