@@ -46,10 +46,11 @@ class TrackingConfig:
     same_look: float | None = 0.8
     # The robot knows where it set an object down: an object carried and placed passes its
     # pairing to the new instance nearest the place point, within this many cells, before the
-    # rules for objects that moved by themselves. By those, a screwdriver set on its goal and
-    # landed upside down was no longer recognised; a plum the grasp had knocked 8 cm took its
-    # goal as the nearest new instance to where the screwdriver had lain, and the screwdriver,
-    # unpaired on its own goal, went to the bin (rot-clutter-sel episode 10). None: off.
+    # rules for objects that moved by themselves. By those, a screwdriver set on its goal that
+    # landed upside down lost its goal to a plum its grasp had knocked away (the plum, merged
+    # with it in the grasp's frame, was re-identified by look as that instance), and the
+    # screwdriver, unpaired on its own goal, went to the bin (rot-clutter-sel episode 10, see
+    # ``inherited_pairings``). None: off.
     carried_radius_cells: int | None = 20  # 4 cm on the 2 mm grid
 
 
