@@ -98,17 +98,18 @@ def test_a_carried_object_passes_its_goal_to_what_lies_where_the_robot_set_it_do
     now = grid((5, (5, 40, 6, 12)), (6, (15, 5, 8, 8)), (8, (40, 40, 8, 8)))
     assert inherit(now, 0.0) == {(7, 6): 1.4}  # by the rules for objects that moved by themselves
     carried = {0: (8, 45)}  # the place point, inside instance 5
-    args = ({0: 7, 1: None}, {0: 1.4}, {7: {99: 0.0}}, GOAL, 0.5, CFG)
+    on = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None, carried_radius_cells=20)
+    args = ({0: 7, 1: None}, {0: 1.4}, {7: {99: 0.0}}, GOAL, 0.5, on)
     assert inherited_pairings(now, BEFORE, *args, carried=carried) == {(7, 5): 1.4}
     # Even while another instance looks like its goal as much as it did.
     looks = {7: {6: 1.3, 5: 0.2}}
-    assert inherited_pairings(now, BEFORE, args[0], args[1], looks, GOAL, 0.5, CFG) == {}
-    assert inherited_pairings(now, BEFORE, args[0], args[1], looks, GOAL, 0.5, CFG, carried=carried) == {(7, 5): 1.4}
+    assert inherited_pairings(now, BEFORE, args[0], args[1], looks, GOAL, 0.5, on) == {}
+    assert inherited_pairings(now, BEFORE, args[0], args[1], looks, GOAL, 0.5, on, carried=carried) == {(7, 5): 1.4}
     # Nothing new near the place point (it rolled away): the old rules again.
     assert inherited_pairings(now, BEFORE, *args, carried={0: (60, 5)}) == {(7, 6): 1.4}
-    # Off, the place point is not used.
-    off = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None, carried_radius_cells=None)
-    assert inherited_pairings(now, BEFORE, *args[:-1], off, carried=carried) == {(7, 6): 1.4}
+    # Off (the default), the place point is not used.
+    assert TrackingConfig().carried_radius_cells is None
+    assert inherited_pairings(now, BEFORE, *args[:-1], CFG, carried=carried) == {(7, 6): 1.4}
 
 
 def _matcher() -> LearnedMatcher:
@@ -121,6 +122,11 @@ def _matcher() -> LearnedMatcher:
 
 def test_the_matcher_uses_where_the_robot_set_an_object_down_for_the_next_frame_only():
     matcher = _matcher()
+    matcher.cfg = MatcherConfig(
+        still_iou=0.5,
+        still_bonus=0.5,
+        tracking=TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None, carried_radius_cells=20),
+    )
     z = np.zeros((64, 64))
     goal_scene = TopDownScene(z, z, GOAL)
     matcher.last = {"similarity": np.array([[1.4, 0.1]]), "goal_ids": [7], "ids": [0, 1]}

@@ -84,6 +84,10 @@ class GraphSequencerConfig:
     graph: GraphConfig = field(default_factory=GraphConfig)
     workspace: WorkspaceConfig = field(default_factory=WorkspaceConfig)
     seed: int = 0  # for the random order of the no-graph baseline and for ties
+    # The spill of an object the robot has just set down, on what was free table, stays part of
+    # it (``graphs.perceived.SetDown``). Off by default since session 28 (measured with
+    # ``TrackingConfig.carried_radius_cells``, which see).
+    keep_set_down_spills: bool = False
 
 
 class GraphSequencer(Sequencer):
@@ -136,8 +140,8 @@ class GraphSequencer(Sequencer):
             self._perceive_cache,
             settled,
             whole,
-            set_down,
-            self._own,
+            set_down if self.cfg.keep_set_down_spills else None,
+            self._own if self.cfg.keep_set_down_spills else None,
         )
         if set_down is not None and (i := set_down.placed_instance(scene)) is not None:
             self._own[scene.match[i]] = scene.current == i

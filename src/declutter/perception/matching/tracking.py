@@ -50,8 +50,12 @@ class TrackingConfig:
     # landed upside down lost its goal to a plum its grasp had knocked away (the plum, merged
     # with it in the grasp's frame, was re-identified by look as that instance), and the
     # screwdriver, unpaired on its own goal, went to the bin (rot-clutter-sel episode 10, see
-    # ``inherited_pairings``). None: off.
-    carried_radius_cells: int | None = 20  # 4 cm on the 2 mm grid
+    # ``inherited_pairings``). None: off, by default since session 28: with this and the
+    # set-down spill rule (``GraphSequencerConfig.keep_set_down_spills``) on, the first 60
+    # rot-clutter-sel episodes completed 30 against 33, the first 30 rot-swap-clutter-sel 14
+    # against 15, the four sparse rows 379 of 400 against 377 (results/learned-experiments/
+    # s28-setdown/). 20 cells (4 cm on the 2 mm grid) turns it on.
+    carried_radius_cells: int | None = None
 
 
 def _joint_counts(labels: np.ndarray, before: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray]:
