@@ -182,10 +182,19 @@ def test_last_resort_then_takes_the_small_spill_of_a_placed_instance_as_an_objec
 
 
 def test_an_object_carried_and_set_down_is_reported_with_the_table_free_before():
-    seq = _sequencer(ExactGEDScorer())
-    seq.reset(ground_truth=object())
+    from declutter.agents.sequencers.graph import GraphSequencerConfig
+
     goal = _map((0.6, 0.15, 0.03, 7))
     before = _map((0.4, 0.0, 0.03, 1), (0.5, -0.1, 0.02, 2))
+    off = _sequencer(ExactGEDScorer())  # the default: the rule is off, nothing is kept for it
+    off.reset(ground_truth=object())
+    off.last_scene = PerceivedScene(before, goal, {1: 7, 2: None}, done=set())
+    off.observe_carried(1, (0.6, 0.15))
+    assert off._set_down is None and off._own == {}
+    seq = GraphSequencer(
+        OracleSegmenter(), OracleMatcher(), ExactGEDScorer(), GraphSequencerConfig(keep_set_down_spills=True)
+    )
+    seq.reset(ground_truth=object())
     seq.last_scene = PerceivedScene(before, goal, {1: 7, 2: None}, done=set())
     seq._own = {7: before == 1}
     seq.observe_carried(1, (0.6, 0.15))

@@ -11,6 +11,7 @@ from declutter.agents.base import Observation
 from declutter.graphs.scene_graph import GraphConfig, Instances, SceneGraph, SceneGraphBuilder
 from declutter.perception.base import Matcher, Segmenter
 from declutter.perception.matching.crops import top_down
+from declutter.perception.matching.tracking import cells_to
 from declutter.simulation.heightmap import WorkspaceConfig, project_label_map
 
 DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed,
@@ -83,20 +84,13 @@ class SetDown:
     cell: tuple[int, int]
     free_before: np.ndarray
 
-    def distance(self, footprint: np.ndarray) -> float:
-        """Cells from the place point to the nearest cell of ``footprint`` (a mask); inf if empty."""
-        cells = np.argwhere(footprint)
-        if not len(cells):
-            return float("inf")
-        return float(np.hypot(cells[:, 0] - self.cell[0], cells[:, 1] - self.cell[1]).min())
-
     def holds(self, footprint: np.ndarray) -> bool:
         """Whether ``footprint`` has a cell within ``SET_DOWN_RADIUS_CELLS`` of the place point."""
-        return self.distance(footprint) <= SET_DOWN_RADIUS_CELLS
+        return cells_to(footprint, self.cell) <= SET_DOWN_RADIUS_CELLS
 
     def placed_instance(self, scene: PerceivedScene) -> int | None:
         """The placed, paired instance of ``scene`` nearest the place point, if it holds it."""
-        near = [(self.distance(scene.current == i), i) for i in scene.done if scene.match.get(i) is not None]
+        near = [(cells_to(scene.current == i, self.cell), i) for i in scene.done if scene.match.get(i) is not None]
         near = [(d, i) for d, i in near if d <= SET_DOWN_RADIUS_CELLS]
         return min(near)[1] if near else None
 

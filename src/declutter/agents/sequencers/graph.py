@@ -132,16 +132,9 @@ class GraphSequencer(Sequencer):
         settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
         whole = frozenset(g for g, n in self._spill_picks.items() if n >= SPILL_PICKS)
         set_down, self._set_down = self._set_down, None
+        own = self._own if self.cfg.keep_set_down_spills else None
         scene = perceive(
-            obs,
-            self.segmenter,
-            self.matcher,
-            self.cfg.workspace,
-            self._perceive_cache,
-            settled,
-            whole,
-            set_down if self.cfg.keep_set_down_spills else None,
-            self._own if self.cfg.keep_set_down_spills else None,
+            obs, self.segmenter, self.matcher, self.cfg.workspace, self._perceive_cache, settled, whole, set_down, own
         )
         if set_down is not None and (i := set_down.placed_instance(scene)) is not None:
             self._own[scene.match[i]] = scene.current == i
@@ -196,10 +189,11 @@ class GraphSequencer(Sequencer):
         scene = self.last_scene
         if scene is None or i >= STRAY_BASE or not (scene.current == i).any():
             return
-        self._own.pop(scene.match.get(i), None)  # it lies elsewhere now
         cell = self.cfg.workspace.to_pixel(*xy)
         self.matcher.observe_carried(i, cell)
-        self._set_down = SetDown(cell, (scene.current < 0) | (scene.current == i))
+        if self.cfg.keep_set_down_spills:  # else nothing reads the set-down memory
+            self._own.pop(scene.match.get(i), None)  # it lies elsewhere now
+            self._set_down = SetDown(cell, (scene.current < 0) | (scene.current == i))
 
     def image_mask(self, i: int) -> np.ndarray:
         """(H, W) bool: the camera pixels of object ``i`` of the last decision's order, an

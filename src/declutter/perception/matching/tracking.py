@@ -192,23 +192,22 @@ def _beside_a_placed_one(labels, before, j: int, i: int, g: int, goal_labels: np
     return _on_another_goal((labels == i) & (before != j), g, goal_labels, 0.5)
 
 
+def cells_to(mask: np.ndarray, cell: tuple[int, int]) -> float:
+    """Grid cells from ``cell`` (row, col) to the nearest cell of ``mask``; inf if it is empty."""
+    cells = np.argwhere(mask)
+    if not len(cells):
+        return float("inf")
+    return float(np.hypot(cells[:, 0] - cell[0], cells[:, 1] - cell[1]).min())
+
+
 def _carried_successor(labels, j, new, others, carried, cfg) -> int | None:
     """The new instance (not another object's) nearest the cell where the robot set ``j`` down,
     within ``cfg.carried_radius_cells``; None if ``j`` was not carried or nothing new is near."""
     if not carried or j not in carried or cfg.carried_radius_cells is None:
         return None
-    r, c = carried[j]
-    best = None
-    for i in new:
-        if i in others:
-            continue
-        cells = np.argwhere(labels == i)
-        if not len(cells):
-            continue
-        d = float(np.min(np.hypot(cells[:, 0] - r, cells[:, 1] - c)))
-        if d <= cfg.carried_radius_cells and (best is None or d < best[0]):
-            best = (d, i)
-    return None if best is None else best[1]
+    near = [(cells_to(labels == i, carried[j]), i) for i in new if i not in others]
+    near = [(d, i) for d, i in near if d <= cfg.carried_radius_cells]
+    return min(near)[1] if near else None
 
 
 def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int | None:
