@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import torch
 
 from declutter.perception.data import load_scene
 from declutter.perception.geometric import GeometricSegmenter
@@ -73,6 +74,15 @@ def test_missing_or_corrupted_weights_are_named(tmp_path):
 def test_shipped_weights_load():
     seg = LearnedSegmenter()
     assert isinstance(seg.model, SegNet)
+
+
+def test_learned_v2_loads_its_own_weights():
+    from declutter.perception.registry import make_segmenter
+
+    v1, v2 = make_segmenter("learned"), make_segmenter("learned-v2")
+    w1, w2 = v1.model.state_dict(), v2.model.state_dict()
+    assert w1.keys() == w2.keys()
+    assert any(not torch.equal(w1[k], w2[k]) for k in w1 if w1[k].is_floating_point())
 
 
 def test_zero_depth_gives_an_empty_segmentation(scene_data):

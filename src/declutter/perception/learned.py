@@ -16,6 +16,7 @@ from declutter.perception.segmentation.depth_split import split_at_depth_jumps
 from declutter.simulation.camera import world_ray_planes
 
 SEGNET_WEIGHTS = Path(__file__).resolve().parents[1] / "assets" / "weights" / "segnet"
+SEGNET_V2_WEIGHTS = SEGNET_WEIGHTS.with_name("segnet-v2")  # ``--segmenter learned-v2`` (session 29)
 
 
 @dataclass(frozen=True)

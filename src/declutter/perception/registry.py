@@ -7,15 +7,21 @@ from pathlib import Path
 from declutter.perception.base import Matcher, Segmenter
 
 # ``learned-network``: the learned segmenter without its depth split (an ablation).
-SEGMENTERS = ("learned", "learned-network", "geometric", "oracle")
+# ``learned-v2``: the same segmenter with session 29's SegNet weights (``assets/weights/segnet-v2``,
+# trained on twice the data). It segments test scenes better, but the learned agent did no better
+# with it on the rows measured (README, "Perception figures"), so ``learned`` stays the default,
+# and Table 2's.
+SEGMENTERS = ("learned", "learned-v2", "learned-network", "geometric", "oracle")
 MATCHERS = ("learned", "oracle")
 
 
 def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
-    if name in ("learned", "learned-network"):
-        from declutter.perception.learned import LearnedSegmenter, LearnedSegmenterConfig
+    if name in ("learned", "learned-v2", "learned-network"):
+        from declutter.perception.learned import SEGNET_V2_WEIGHTS, LearnedSegmenter, LearnedSegmenterConfig
 
         config = LearnedSegmenterConfig(split_step=0.0) if name == "learned-network" else None
+        if weights is None and name == "learned-v2":
+            weights = SEGNET_V2_WEIGHTS
         return LearnedSegmenter(weights, config=config)
     if name == "geometric":
         from declutter.perception.geometric import GeometricSegmenter
