@@ -11,7 +11,7 @@ from declutter.agents.base import Observation
 from declutter.graphs.scene_graph import GraphConfig, Instances, SceneGraph, SceneGraphBuilder
 from declutter.perception.base import Matcher, Segmenter
 from declutter.perception.matching.crops import top_down
-from declutter.perception.matching.tracking import cells_to
+from declutter.perception.matching.tracking import cells_to, nearest_instance
 from declutter.simulation.heightmap import WorkspaceConfig, project_label_map
 
 DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed,
@@ -90,9 +90,8 @@ class SetDown:
 
     def placed_instance(self, scene: PerceivedScene) -> int | None:
         """The placed, paired instance of ``scene`` nearest the place point, if it holds it."""
-        near = [(cells_to(scene.current == i, self.cell), i) for i in scene.done if scene.match.get(i) is not None]
-        near = [(d, i) for d, i in near if d <= SET_DOWN_RADIUS_CELLS]
-        return min(near)[1] if near else None
+        placed = [i for i in scene.done if scene.match.get(i) is not None]
+        return nearest_instance(scene.current, placed, self.cell, SET_DOWN_RADIUS_CELLS)
 
     def on_free_table(self, piece: np.ndarray) -> bool:
         """Whether ``SET_DOWN_FREE_SHARE`` of ``piece`` lay on free table before."""

@@ -200,14 +200,19 @@ def cells_to(mask: np.ndarray, cell: tuple[int, int]) -> float:
     return float(np.hypot(cells[:, 0] - cell[0], cells[:, 1] - cell[1]).min())
 
 
+def nearest_instance(labels: np.ndarray, ids, cell: tuple[int, int], radius: float) -> int | None:
+    """Of the instances ``ids`` of ``labels``, the one whose nearest cell lies closest to
+    ``cell``, if within ``radius`` cells (ties: the lower id); None if none is that near."""
+    near = [(d, i) for i in ids if (d := cells_to(labels == i, cell)) <= radius]
+    return min(near)[1] if near else None
+
+
 def _carried_successor(labels, j, new, others, carried, cfg) -> int | None:
     """The new instance (not another object's) nearest the cell where the robot set ``j`` down,
     within ``cfg.carried_radius_cells``; None if ``j`` was not carried or nothing new is near."""
     if not carried or j not in carried or cfg.carried_radius_cells is None:
         return None
-    near = [(cells_to(labels == i, carried[j]), i) for i in new if i not in others]
-    near = [(d, i) for d, i in near if d <= cfg.carried_radius_cells]
-    return min(near)[1] if near else None
+    return nearest_instance(labels, [i for i in new if i not in others], carried[j], cfg.carried_radius_cells)
 
 
 def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int | None:
