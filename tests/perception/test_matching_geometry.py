@@ -62,3 +62,33 @@ def test_rotation_estimate_recovers_the_turn_and_scores_the_right_object_higher(
     _, other = estimate_rotation(current, 1, goal, 5)  # same shape, other colour
     assert other < 0.5 * score
     assert estimate_rotation(current, 9, goal, 5) == (0.0, 0.0)  # an id not in the scene
+
+
+def _tool(i, yaw, shaft, n=128):
+    """A handle (12 x 7 cells) with a thin shaft of ``shaft`` cells, one colour, centred at the
+    middle of an n x n view: a screwdriver whose shaft one view's mask may hold less of."""
+    colour = np.zeros((n, n, 3), np.uint8)
+    height = np.zeros((n, n), np.float32)
+    labels = np.full((n, n), -1, np.int32)
+    rr, cc = np.mgrid[0:n, 0:n].astype(float) - n // 2
+    u = math.cos(yaw) * rr + math.sin(yaw) * cc
+    v = -math.sin(yaw) * rr + math.cos(yaw) * cc
+    body = ((u >= -12) & (u <= 0) & (np.abs(v) <= 3)) | ((u > 0) & (u <= shaft) & (np.abs(v) <= 2))
+    labels[body], colour[body], height[body] = i, (150, 150, 60), 0.02
+    return TopDownScene(colour, height, labels)
+
+
+def test_the_half_turn_check_mends_a_turn_flipped_by_a_shorter_goal_mask():
+    # The whole tool now, a quarter of its shaft in the goal: the centroids lie apart along it,
+    # and the overlay at the centroids prefers the half turn (session 29's screwdriver).
+    current, goal = _tool(0, 0.0, 40), _tool(5, math.radians(30), 10)
+    plain = math.degrees(estimate_rotation(current, 0, goal, 5)[0])
+    checked = math.degrees(estimate_rotation(current, 0, goal, 5, shift_cells=15)[0])
+    assert abs(abs(plain - 30) - 180) <= 5
+    assert abs(checked - 30) <= 3
+
+
+def test_the_half_turn_check_keeps_a_right_turn():
+    current = _scene([(0, (40, 40), 0.0, (200, 40, 40))])
+    goal = _scene([(5, (50, 50), math.radians(40), (200, 40, 40))])
+    assert estimate_rotation(current, 0, goal, 5, shift_cells=15) == estimate_rotation(current, 0, goal, 5)

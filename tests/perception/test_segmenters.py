@@ -85,6 +85,18 @@ def test_learned_v2_loads_its_own_weights():
     assert any(not torch.equal(w1[k], w2[k]) for k in w1 if w1[k].is_floating_point())
 
 
+def test_the_flip_matcher_differs_only_in_its_half_turn_check():
+    from dataclasses import replace
+
+    from declutter.perception.registry import make_matcher
+
+    plain, flip = make_matcher("learned"), make_matcher("learned-flip")
+    assert plain.cfg.half_turn_shift_cells == 0 and flip.cfg.half_turn_shift_cells > 0
+    assert replace(flip.cfg, half_turn_shift_cells=0) == plain.cfg
+    with pytest.raises(ValueError, match="unknown matcher"):
+        make_matcher("learned-flop")
+
+
 def test_zero_depth_gives_an_empty_segmentation(scene_data):
     r = load_scene(scene_data / "scene_00000.npz")
     zero = np.zeros_like(r.start_depth)

@@ -286,7 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="learned, learned-network (no depth split), geometric or oracle (brings the exact-ged sequencer)",
     )
     ev.add_argument(
-        "--matcher", default=None, help="learned or oracle (default: learned unless the segmenter is oracle)"
+        "--matcher",
+        default=None,
+        help="learned, learned-flip (half-turn check) or oracle (default: learned unless the segmenter is oracle)",
     )
     ev.add_argument(
         "--grasper", default=None, help="oracle (default), learned (push/grasp Q-network) or heuristic (depth only)"

@@ -10,6 +10,8 @@ def cmd_data(args) -> None:
         raise CliError(f"unknown data kind {args.kind!r}; available: segmentation")
     if args.scenes < 1:
         raise CliError(f"--scenes must be at least 1, got {args.scenes}")
+    if args.matcher not in ("learned", "learned-flip"):
+        raise CliError(f"unknown matcher {args.matcher!r} for eval-perception; choose from learned, learned-flip")
     if not 0.0 <= args.topple <= 1.0:
         raise CliError(f"--topple must be in [0, 1], got {args.topple}")
     _check_objects(args.objects)
@@ -40,6 +42,9 @@ def register(sub) -> None:
         "--segmenter",
         default="learned",
         help="learned, learned-network (no depth split), geometric, oracle, or a comma-separated list",
+    )
+    ep.add_argument(
+        "--matcher", default="learned", help="learned or learned-flip (half-turn check in the turn estimate)"
     )
     ep.add_argument("--seed", type=int, default=0)
     ep.add_argument("--clean", action="store_true", help="no depth noise (default: D415-like noise on both images)")
@@ -91,12 +96,21 @@ def cmd_eval_perception(args) -> None:
             raise CliError(f"unknown segmenter {n!r}; choose from {', '.join(SEGMENTERS)}")
     if args.scenes < 1:
         raise CliError(f"--scenes must be at least 1, got {args.scenes}")
+    if args.matcher not in ("learned", "learned-flip"):
+        raise CliError(f"unknown matcher {args.matcher!r} for eval-perception; choose from learned, learned-flip")
     _check_objects(args.objects)
     settings = [_setting(s) for s in args.setting.split(",")]
     out = _writable_dir(args.out)
     for s in settings:
         results = eval_perception(
-            s, args.scenes, args.objects, names, out / s.name, seed=args.seed, noise=not args.clean
+            s,
+            args.scenes,
+            args.objects,
+            names,
+            out / s.name,
+            seed=args.seed,
+            noise=not args.clean,
+            matcher_name=args.matcher,
         )
         for r in results.values():
             print(dumps(r, indent=2))

@@ -94,10 +94,10 @@ def eval_perception(
     matcher_weights=None,
     segnet_weights=None,
     progress: bool = True,
+    matcher_name: str = "learned",
 ) -> dict:
     from declutter.evaluation.runner import atomic_write, dumps
-    from declutter.perception.matching.matcher import LearnedMatcher
-    from declutter.perception.registry import make_segmenter
+    from declutter.perception.registry import make_matcher, make_segmenter
     from declutter.simulation.objects import resolve_objects
     from declutter.simulation.world import World
     from declutter.tasks.scene import SceneSampler
@@ -106,7 +106,9 @@ def eval_perception(
         s: (None if s == "oracle" else make_segmenter(s, segnet_weights if s.startswith("learned") else None))
         for s in segmenters
     }
-    matcher = LearnedMatcher(matcher_weights)
+    if matcher_name not in ("learned", "learned-flip"):
+        raise ValueError(f"eval-perception scores a learned matcher, not {matcher_name!r}")
+    matcher = make_matcher(matcher_name, matcher_weights)
     acc = {s: {"scores": [], "seg_s": [], "match_s": [], "m": []} for s in segmenters}
     world = World()
     warm: set[str] = set()
@@ -173,7 +175,7 @@ def eval_perception(
         r = {
             "setting": setting.name,
             "segmenter": name,
-            "matcher": "learned",
+            "matcher": matcher_name,
             "scenes": scenes,
             "seed": seed,
             "objects": objects,
@@ -199,15 +201,16 @@ def eval_perception(
         }
         results[name] = r
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write(out / f"{name}.json", dumps(r, indent=2) + "\n")
+        stem = name if matcher_name == "learned" else f"{name}+{matcher_name}"
+        atomic_write(out / f"{stem}.json", dumps(r, indent=2) + "\n")
     return results
 
 
 def perception_markdown(folder: Path) -> str:
     """One table over every ``<setting>/<segmenter>.json`` under ``folder``."""
     rows = [
-        "| setting | segmenter | object F@0.5 | overlap F | boundary F | matching % | target/non-target % | rot err ° (non-sym, mean / median) | ms / image |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| setting | segmenter | matcher | object F@0.5 | overlap F | boundary F | matching % | target/non-target % | rot err ° (non-sym, mean / median) | ms / image |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for path in sorted(folder.glob("*/*.json")):
         r = json.loads(path.read_text())
@@ -215,7 +218,7 @@ def perception_markdown(folder: Path) -> str:
             continue
         s, rot = r["segmentation"], r["rotation_error_deg_nonsymmetric"]
         rows.append(
-            f"| {r['setting']} | {r['segmenter']} | {s['object_f']:.3f} | {s['overlap_f']:.3f} | {s['boundary_f']:.3f} | "
+            f"| {r['setting']} | {r['segmenter']} | {r.get('matcher', 'learned')} | {s['object_f']:.3f} | {s['overlap_f']:.3f} | {s['boundary_f']:.3f} | "
             f"{100 * r['matching_accuracy']:.1f} | {100 * r['classification_accuracy']:.1f} | "
             f"{rot['mean']:.1f} / {rot['median']:.1f} | {r['ms_per_image']:.0f} |"
         )

@@ -12,7 +12,10 @@ from declutter.perception.base import Matcher, Segmenter
 # with it on the rows measured (README, "Perception figures"), so ``learned`` stays the default,
 # and Table 2's.
 SEGMENTERS = ("learned", "learned-v2", "learned-network", "geometric", "oracle")
-MATCHERS = ("learned", "oracle")
+# ``learned-flip``: the learned matcher whose turn estimate also checks the half turn with the
+# overlay shifted (``MatcherConfig.half_turn_shift_cells``), which ``learned-v2``'s fuller masks
+# of long objects need (README, "Perception figures").
+MATCHERS = ("learned", "learned-flip", "oracle")
 
 
 def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
@@ -35,10 +38,11 @@ def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
 
 
 def make_matcher(name: str, weights: str | Path | None = None) -> Matcher:
-    if name == "learned":
-        from declutter.perception.matching.matcher import LearnedMatcher
+    if name in ("learned", "learned-flip"):
+        from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
 
-        return LearnedMatcher(weights)
+        config = MatcherConfig(half_turn_shift_cells=15) if name == "learned-flip" else None
+        return LearnedMatcher(weights, config=config)
     if name == "oracle":
         from declutter.perception.oracle import OracleMatcher
 

@@ -83,6 +83,10 @@ class MatcherConfig:
     # An object whose look changed (knocked over) keeps its pairing through its successor
     # instance (``tracking.inherited_pairings``); None pairs from the look alone.
     tracking: TrackingConfig | None = field(default_factory=TrackingConfig)
+    # The turn estimate settles half-turn ambiguities with the overlay shifted up to this many
+    # cells (15: 3 cm; ``rotation._settle_flip``); 0 leaves it off, as in Table 2's agent. The
+    # ``learned-flip`` matcher turns it on (session 30).
+    half_turn_shift_cells: int = 0
 
 
 class LearnedMatcher(Matcher):
@@ -362,5 +366,5 @@ class LearnedMatcher(Matcher):
         cur_ids, goal_ids = set(cur.ids), set(goal.ids)
         for i, g in match.items():
             if g is not None and i in cur_ids and g in goal_ids:
-                out[i] = estimate_rotation(cur, i, goal, g)[0]
+                out[i] = estimate_rotation(cur, i, goal, g, shift_cells=self.cfg.half_turn_shift_cells)[0]
         return out

@@ -29,8 +29,30 @@ def _score(angles, pts, feats, goal: TopDownScene, g: int, centre) -> np.ndarray
     return weighted.mean(axis=1)
 
 
+def _settle_flip(yaw, pts, feats, goal: TopDownScene, g: int, centre, shift_cells: int, step: int = 3) -> float:
+    """Of ``yaw`` and ``yaw + pi``, the one that scores best once the turned object may also
+    shift up to ``shift_cells`` off the goal centroid: where one view's mask holds more of a
+    long object than the other's (a screwdriver's thin shaft), the centroids lie at different
+    points along it and the half-turned overlay can win at the centroids (session 29)."""
+    offsets = np.arange(-shift_cells, shift_cells + 1, step)
+    dr, dc = (x.ravel() for x in np.meshgrid(offsets, offsets, indexing="ij"))
+    cands = np.array([yaw, yaw + np.pi])
+    angles = np.repeat(cands, len(dr))  # every shift of the first turn, then of the second
+    rows = (centre[0] + np.tile(dr, 2))[:, None]
+    cols = (centre[1] + np.tile(dc, 2))[:, None]
+    best = _score(angles, pts, feats, goal, g, (rows, cols)).reshape(2, -1).max(axis=1)
+    # The estimate stands unless the half turn scores strictly better.
+    return float(np.angle(np.exp(1j * cands[int(best[1] > best[0] + 1e-9)])))
+
+
 def estimate_rotation(
-    current: TopDownScene, i: int, goal: TopDownScene, g: int, max_points: int = 600, coarse_deg: int = 5
+    current: TopDownScene,
+    i: int,
+    goal: TopDownScene,
+    g: int,
+    max_points: int = 600,
+    coarse_deg: int = 5,
+    shift_cells: int = 0,
 ) -> tuple[float, float]:
     """(yaw change in radians, in (-pi, pi]; score in [0, 1]) of current instance ``i`` to goal ``g``.
 
@@ -53,4 +75,6 @@ def estimate_rotation(
     fscore = _score(fine, pts, feats, goal, g, centre)
     k = int(np.argmax(fscore))
     yaw = float(np.angle(np.exp(1j * fine[k])))
+    if shift_cells:
+        yaw = _settle_flip(yaw, pts, feats, goal, g, centre, shift_cells)
     return yaw, float(fscore[k])
