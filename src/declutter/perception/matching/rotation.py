@@ -29,11 +29,18 @@ def _score(angles, pts, feats, goal: TopDownScene, g: int, centre) -> np.ndarray
     return weighted.mean(axis=1)
 
 
-def _settle_flip(yaw, pts, feats, goal: TopDownScene, g: int, centre, shift_cells: int, step: int = 3) -> float:
+def _settle_flip(
+    yaw, pts, feats, goal: TopDownScene, g: int, centre, shift_cells: int, step: int = 3, max_points: int = 150
+) -> float:
     """Of ``yaw`` and ``yaw + pi``, the one that scores best once the turned object may also
     shift up to ``shift_cells`` off the goal centroid: where one view's mask holds more of a
     long object than the other's (a screwdriver's thin shaft), the centroids lie at different
-    points along it and the half-turned overlay can win at the centroids (session 29)."""
+    points along it and the half-turned overlay can win at the centroids (session 29). Scored
+    on an even subsample of ``max_points`` cells: 242 overlays of every cell cost 3.6x the
+    whole turn estimate."""
+    if len(pts) > max_points:
+        keep = np.linspace(0, len(pts) - 1, max_points).astype(int)
+        pts, feats = pts[keep], feats[keep]
     offsets = np.arange(-shift_cells, shift_cells + 1, step)
     dr, dc = (x.ravel() for x in np.meshgrid(offsets, offsets, indexing="ij"))
     cands = np.array([yaw, yaw + np.pi])
