@@ -154,7 +154,11 @@ def graph_edit_distance(labels1, adjacency1, labels2, adjacency2, max_nodes: int
     return _solve(_Problem(labels1, a1, labels2, a2), max_nodes)
 
 
-BATCH = 8  # sibling nodes expanded together: their children share one vectorised bound
+# Sibling nodes expanded together: their children share one vectorised bound. Session 30, every
+# decision pair of 20 clutter scenes, interleaved pair by pair: 64 against 8 took 11.6 s against
+# 16.2 s in all, 0.58 s against 0.79 s on the slowest pair, the same distances (32: 12.1 s,
+# 128: 12.2 s).
+BATCH = 64
 
 
 def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
