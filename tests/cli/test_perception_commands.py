@@ -8,6 +8,8 @@ from declutter.cli.main import main
     [
         (["data", "pictures"], "unknown data kind"),
         (["data", "segmentation", "--scenes", "0"], "--scenes must be at least 1"),
+        (["data", "segmentation", "--topple", "2"], "--topple must be in [0, 1]"),
+        (["eval-perception", "--matcher", "oracle"], "unknown matcher 'oracle' for eval-perception"),
         (["eval-perception", "--segmenter", "magic"], "unknown segmenter"),
         (["eval-perception", "--setting", "nope"], "unknown setting"),
         (["eval", "--segmenter", "magic", "--episodes", "1"], "unknown segmenter"),

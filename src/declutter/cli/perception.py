@@ -10,8 +10,6 @@ def cmd_data(args) -> None:
         raise CliError(f"unknown data kind {args.kind!r}; available: segmentation")
     if args.scenes < 1:
         raise CliError(f"--scenes must be at least 1, got {args.scenes}")
-    if args.matcher not in ("learned", "learned-flip"):
-        raise CliError(f"unknown matcher {args.matcher!r} for eval-perception; choose from learned, learned-flip")
     if not 0.0 <= args.topple <= 1.0:
         raise CliError(f"--topple must be in [0, 1], got {args.topple}")
     _check_objects(args.objects)

@@ -155,9 +155,9 @@ def graph_edit_distance(labels1, adjacency1, labels2, adjacency2, max_nodes: int
 
 
 # Sibling nodes expanded together: their children share one vectorised bound. Session 30, every
-# decision pair of 20 clutter scenes, interleaved pair by pair: 64 against 8 took 11.6 s against
-# 16.2 s in all, 0.58 s against 0.79 s on the slowest pair, the same distances (32: 12.1 s,
-# 128: 12.2 s).
+# decision pair of 20 clutter scenes, interleaved pair by pair (tools/ged_batch_sweep.py,
+# results/sequencing/ged_batch_s30.json): 64 against 8 took 8.8 s against 12.3 s in all, 0.44 s
+# against 0.68 s on the slowest pair, the same distances; 32 and 128 were slower than 64.
 BATCH = 64
 
 
