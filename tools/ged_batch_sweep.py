@@ -17,27 +17,8 @@ import numpy as np
 from tqdm import tqdm
 
 import declutter.graphs.ged as ged
-from declutter.evaluation.ged_benchmark import CLUTTER_SETTINGS
+from declutter.evaluation.ged_benchmark import clutter_decision_pairs
 from declutter.evaluation.runner import atomic_write, dumps
-from declutter.graphs.scene_graph import GraphConfig
-from declutter.simulation.heightmap import WorkspaceConfig
-from declutter.simulation.objects import resolve_objects
-from declutter.simulation.world import World
-from declutter.training.graph_pairs import scene_graphs
-
-
-def clutter_pairs(scenes: int, seed: int, objects: str) -> list[tuple]:
-    """The pairs ``declutter bench-ged --clutter-scenes`` times, in its order."""
-    world, pool = World(), resolve_objects(objects)
-    pairs = []
-    try:
-        for i in tqdm(range(scenes), desc="clutter scenes", unit="scene"):
-            setting = CLUTTER_SETTINGS[i % len(CLUTTER_SETTINGS)]
-            for _, _, g, goal in scene_graphs(world, pool, seed, i, GraphConfig(), WorkspaceConfig(), setting):
-                pairs.append((g.labels, g.adjacency, goal.labels, goal.adjacency))
-    finally:
-        world.close()
-    return pairs
 
 
 def sweep(pairs: list[tuple], batches: list[int]) -> dict:
@@ -84,7 +65,11 @@ def main() -> None:
     if not batches or min(batches) < 1:
         raise SystemExit(f"--batches must be positive integers, got {args.batches!r}")
     result = {"scenes": args.scenes, "seed": args.seed, "objects": args.objects}
-    result |= sweep(clutter_pairs(args.scenes, args.seed, args.objects), batches)
+    pairs = [
+        (g.labels, g.adjacency, goal.labels, goal.adjacency)
+        for g, goal in clutter_decision_pairs(args.scenes, args.seed, args.objects)
+    ]
+    result |= sweep(pairs, batches)
     atomic_write(args.out, dumps(result, indent=2) + "\n")
     print(dumps(result, indent=2))
 

@@ -86,7 +86,7 @@ def cmd_train_perception(args) -> None:
 def cmd_eval_perception(args) -> None:
     from declutter.evaluation.perception import eval_perception, perception_markdown
     from declutter.evaluation.runner import atomic_write, dumps
-    from declutter.perception.registry import SEGMENTERS
+    from declutter.perception.registry import LEARNED_MATCHERS, SEGMENTERS
 
     names = args.segmenter.split(",")
     for n in names:
@@ -94,8 +94,10 @@ def cmd_eval_perception(args) -> None:
             raise CliError(f"unknown segmenter {n!r}; choose from {', '.join(SEGMENTERS)}")
     if args.scenes < 1:
         raise CliError(f"--scenes must be at least 1, got {args.scenes}")
-    if args.matcher not in ("learned", "learned-flip"):
-        raise CliError(f"unknown matcher {args.matcher!r} for eval-perception; choose from learned, learned-flip")
+    if args.matcher not in LEARNED_MATCHERS:
+        raise CliError(
+            f"unknown matcher {args.matcher!r} for eval-perception; choose from {', '.join(LEARNED_MATCHERS)}"
+        )
     _check_objects(args.objects)
     settings = [_setting(s) for s in args.setting.split(",")]
     out = _writable_dir(args.out)

@@ -44,9 +44,9 @@ def _networkx(l1, a1, l2, a2, timeout: float) -> tuple[float, float]:
 CLUTTER_SETTINGS = ("rot-clutter-sel", "rot-swap-clutter-sel")
 
 
-def clutter_scene_times(scenes: int, seed: int = 0, objects: str = "test", progress=True) -> dict:
-    """Our solver on every decision pair of ``scenes`` cluttered scenes (16-20 objects: up to
-    21 vertices with the robot's), the two clutter settings in turn; every pair is timed."""
+def clutter_decision_pairs(scenes: int, seed: int = 0, objects: str = "test", progress=True):
+    """Yield (current graph, goal graph) of every decision pair of ``scenes`` cluttered scenes
+    (16-20 objects: up to 21 vertices with the robot's), the two clutter settings in turn."""
     from declutter.graphs.scene_graph import GraphConfig
     from declutter.simulation.heightmap import WorkspaceConfig
     from declutter.simulation.objects import resolve_objects
@@ -54,17 +54,23 @@ def clutter_scene_times(scenes: int, seed: int = 0, objects: str = "test", progr
     from declutter.training.graph_pairs import scene_graphs
 
     world, pool = World(), resolve_objects(objects)
-    times, sizes = [], []
     try:
         for i in tqdm(range(scenes), desc="clutter scenes", unit="scene", disable=not progress):
             setting = CLUTTER_SETTINGS[i % len(CLUTTER_SETTINGS)]
             for _, _, g, goal in scene_graphs(world, pool, seed, i, GraphConfig(), WorkspaceConfig(), setting):
-                t = time.perf_counter()
-                graph_edit_distance(g.labels, g.adjacency, goal.labels, goal.adjacency)
-                times.append(time.perf_counter() - t)
-                sizes.append(max(len(g), len(goal)))
+                yield g, goal
     finally:
         world.close()
+
+
+def clutter_scene_times(scenes: int, seed: int = 0, objects: str = "test", progress=True) -> dict:
+    """Our solver on every pair of :func:`clutter_decision_pairs`; every pair is timed."""
+    times, sizes = [], []
+    for g, goal in clutter_decision_pairs(scenes, seed, objects, progress):
+        t = time.perf_counter()
+        graph_edit_distance(g.labels, g.adjacency, goal.labels, goal.adjacency)
+        times.append(time.perf_counter() - t)
+        sizes.append(max(len(g), len(goal)))
     big = [t for t, n in zip(times, sizes) if n == 21]
     return {
         "clutter_scenes": scenes,

@@ -97,7 +97,7 @@ def eval_perception(
     matcher_name: str = "learned",
 ) -> dict:
     from declutter.evaluation.runner import atomic_write, dumps
-    from declutter.perception.registry import make_matcher, make_segmenter
+    from declutter.perception.registry import LEARNED_MATCHERS, make_matcher, make_segmenter
     from declutter.simulation.objects import resolve_objects
     from declutter.simulation.world import World
     from declutter.tasks.scene import SceneSampler
@@ -106,7 +106,7 @@ def eval_perception(
         s: (None if s == "oracle" else make_segmenter(s, segnet_weights if s.startswith("learned") else None))
         for s in segmenters
     }
-    if matcher_name not in ("learned", "learned-flip"):
+    if matcher_name not in LEARNED_MATCHERS:
         raise ValueError(f"eval-perception scores a learned matcher, not {matcher_name!r}")
     matcher = make_matcher(matcher_name, matcher_weights)
     acc = {s: {"scores": [], "seg_s": [], "match_s": [], "m": []} for s in segmenters}
@@ -207,7 +207,7 @@ def eval_perception(
 
 
 def perception_markdown(folder: Path) -> str:
-    """One table over every ``<setting>/<segmenter>.json`` under ``folder``."""
+    """One table over every ``<setting>/<segmenter>[+<matcher>].json`` under ``folder``."""
     rows = [
         "| setting | segmenter | matcher | object F@0.5 | overlap F | boundary F | matching % | target/non-target % | rot err ° (non-sym, mean / median) | ms / image |",
         "|---|---|---|---|---|---|---|---|---|---|",

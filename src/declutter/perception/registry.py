@@ -15,7 +15,8 @@ SEGMENTERS = ("learned", "learned-v2", "learned-network", "geometric", "oracle")
 # ``learned-flip``: the learned matcher whose turn estimate also checks the half turn with the
 # overlay shifted (``MatcherConfig.half_turn_shift_cells``), which ``learned-v2``'s fuller masks
 # of long objects need (README, "Perception figures").
-MATCHERS = ("learned", "learned-flip", "oracle")
+LEARNED_MATCHERS = ("learned", "learned-flip")
+MATCHERS = (*LEARNED_MATCHERS, "oracle")
 
 
 def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
@@ -38,7 +39,7 @@ def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
 
 
 def make_matcher(name: str, weights: str | Path | None = None) -> Matcher:
-    if name in ("learned", "learned-flip"):
+    if name in LEARNED_MATCHERS:
         from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
 
         config = MatcherConfig(half_turn_shift_cells=15) if name == "learned-flip" else None
