@@ -292,19 +292,3 @@ def test_bin_wall_points_line_the_walls_tops():
         np.abs(pts[:, 1] - b.center[1]) < b.inner_size[1] / 2
     )
     assert not inside.any()  # on the walls, none over the tray's floor
-
-
-def test_a_reported_miss_is_remembered_even_when_it_knocked_its_object_off_the_grasp_cells():
-    from declutter.policies.push_grasp.policy import Decision, FailedGraspMemory
-
-    memory = FailedGraspMemory(PushGraspConfig(trunk="tiny"), by_place=True)
-    standing = np.zeros((256, 256), np.float32)
-    standing[85:95, 85:95] = 0.05
-    knocked = np.zeros_like(standing)  # the fingers pushed it away: the grasp cells are bare now
-    grasp = Decision("grasp", 3, 45, 45, 1.0, 0.0, 0.0, 0.0, 0.05)
-    memory.grasped(7, grasp, standing)
-    assert not memory.update(knocked, holding=False, missed=True)  # the robot said: nothing in the hand
-    assert memory.excluded(7)[1, 3, 45, 45] and len(memory.failed) == 1
-    memory.grasped(7, grasp, standing)
-    assert memory.update(knocked, holding=False)  # no report of a miss: read as held, forgotten
-    assert not memory.failed

@@ -90,11 +90,6 @@ class LearnedGrasper(Grasper):
             return
         if last != grid:
             height = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, last)[1]
-        # The robot's own report of the last primitive, which was this grasper's grasp or push:
-        # the agent calls no other part between a failed grasp and the next plan.
-        outcome = obs.last_outcome
-        if self._memory(last).update(
-            height, obs.holding, unreachable=outcome == "ik_failed", missed=outcome == "nothing_grasped"
-        ):
+        if self._memory(last).update(height, obs.holding, unreachable=obs.last_outcome == "ik_failed"):
             for other in self.memories.values():
                 other.forget()

@@ -345,16 +345,12 @@ class FailedGraspMemory:
     def grasped(self, obj, d: Decision, height: np.ndarray) -> None:
         self.pending = (obj, d, height) if d.primitive == "grasp" or self.by_place else None
 
-    def update(self, height: np.ndarray, holding: bool, unreachable: bool = False, missed: bool = False) -> bool:
+    def update(self, height: np.ndarray, holding: bool, unreachable: bool = False) -> bool:
         """Called with the next heightmap: did the last grasp fail (and what to remember)?
         ``unreachable``: the arm could not reach it at that rotation, so that rotation and its
         neighbours are not tried anywhere near it either (by place): the Q-network's next pick
-        was the same rotation a few cells on, out of reach again. ``missed``: the robot reported
-        that the fingers closed on nothing (``Observation.last_outcome``), so the grasp failed
-        whatever the heightmap shows; a miss that knocked its object off the grasp cells read
-        as held, the memory was cleared, and the spoon was missed at the same spot four more
-        times (rot episode 33). Returns whether it forgot everything (a grasp held, a push
-        changed the scene)."""
+        was the same rotation a few cells on, out of reach again. Returns whether it forgot
+        everything (a grasp held, a push changed the scene)."""
         if self.pending is None:
             return False
         obj, d, before = self.pending
@@ -378,7 +374,7 @@ class FailedGraspMemory:
             # instance too low to stand out was tried 25 times running). Where nothing stood
             # before either, the grasp closed on bare table: a soup can lying down was missed 8 cm
             # beyond its end 40 times running, each read as held (rot-swap-sel episode 37).
-            if not unreachable and not missed and not standing and stood:
+            if not unreachable and not standing and stood:
                 self.forget()
                 return True
             obj, turns = None, (-1, 0, 1)
