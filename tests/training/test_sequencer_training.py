@@ -1,10 +1,12 @@
 import json
 
 import numpy as np
+import pytest
+import torch
 
 from declutter.graphs.ged import graph_edit_distance
 from declutter.policies.simgnn import SimGNN, SimGNNConfig
-from declutter.training.sequencer import SequencerTrainConfig, train_sequencer
+from declutter.training.sequencer import SequencerTrainConfig, listwise_loss, train_sequencer
 
 TINY = SimGNNConfig(max_identities=6, gcn_dims=(8, 8, 4), tensor_neurons=4, bins=4, hidden=4)
 
@@ -60,3 +62,45 @@ def test_train_resume_and_determinism(tmp_path):
     assert all(np.allclose(a[k].numpy(), b[k].numpy()) for k in a)
     log = (tmp_path / "a" / "log.csv").read_text().splitlines()
     assert log[0].startswith("epoch") and [row.split(",")[0] for row in log[1:]] == ["1", "2", "3"]
+
+
+def _similarity_logit(ged, size):
+    p = torch.exp(-ged / size)
+    return torch.log(p) - torch.log1p(-p)
+
+
+def test_listwise_loss_prefers_the_exact_best_candidate():
+    ged = torch.tensor([3.0, 4.0, 5.0, 2.0, 2.0])
+    size = torch.full((5,), 10.0)
+    group = torch.tensor([0, 0, 0, 1, 1])
+    right = _similarity_logit(ged, size)  # predicted distances equal the true ones
+    wrong = _similarity_logit(torch.tensor([5.0, 4.0, 3.0, 2.0, 2.0]), size)  # group 0 reversed
+    lr, lw = listwise_loss(right, ged, size, group, 0.5), listwise_loss(wrong, ged, size, group, 0.5)
+    assert lr < lw
+    # Group 1's two candidates tie: equal predictions are the best it can do, log 2.
+    tie = listwise_loss(right[3:], ged[3:], size[3:], group[3:], 0.5)
+    assert tie == pytest.approx(np.log(2), abs=1e-5)
+    # A group of one candidate has nothing to rank.
+    assert listwise_loss(right[:1], ged[:1], size[:1], group[:1], 0.5) == 0.0
+
+
+def test_listwise_fine_tune_starts_from_given_weights(tmp_path):
+    data = tmp_path / "pairs.jsonl"
+    _write_pairs(data)
+    train_sequencer(data, tmp_path / "a", SequencerTrainConfig(epochs=1, batch_size=8), TINY, progress=False)
+    cfg = SequencerTrainConfig(
+        epochs=1, batch_size=8, lr=1e-9, rank_loss="listwise", rank_weight=1.0, init_from=str(tmp_path / "a" / "model")
+    )
+    r = train_sequencer(data, tmp_path / "b", cfg, progress=False)
+    assert np.isfinite(r["mse"])
+    a = SimGNN.from_pretrained(tmp_path / "a" / "model").state_dict()
+    b = SimGNN.from_pretrained(tmp_path / "b" / "model").state_dict()
+    # A learning rate of 1e-9 leaves the starting weights (not a fresh initialisation) in place.
+    assert all(np.allclose(a[k].numpy(), b[k].numpy(), atol=1e-6) for k in a)
+
+
+def test_bad_rank_settings_are_refused():
+    with pytest.raises(ValueError, match="rank_loss"):
+        SequencerTrainConfig(rank_loss="hinge")
+    with pytest.raises(ValueError, match="rank_temperature"):
+        SequencerTrainConfig(rank_loss="listwise", rank_temperature=0.0)

@@ -43,10 +43,20 @@ class SequencerTrainConfig:
     # held-out MSE from 5e-4 to 7e-3 (README, SimGNN).
     rank_weight: float = 100.0
     rank_loss: str = "difference"
+    # "listwise": a softmax over one decision's candidates of their predicted distances, against
+    # the exact-GED best ones (``listwise_loss``); ``rank_temperature`` is in GED units.
+    rank_temperature: float = 0.5
+    # Start from these SimGNN weights (a fine-tune) instead of a fresh initialisation.
+    init_from: str | None = None
 
     def __post_init__(self):
-        if self.rank_loss not in ("difference", "logistic"):
-            raise ValueError(f"unknown rank_loss {self.rank_loss!r}; choose difference or logistic")
+        if self.rank_loss not in RANK_LOSSES:
+            raise ValueError(f"unknown rank_loss {self.rank_loss!r}; choose {', '.join(RANK_LOSSES)}")
+        if self.rank_temperature <= 0:
+            raise ValueError(f"rank_temperature must be > 0, not {self.rank_temperature}")
+
+
+RANK_LOSSES = ("difference", "logistic", "listwise")
 
 
 def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator | None, aligned: dict | None = None):
@@ -114,6 +124,27 @@ def ranking_loss(logits: torch.Tensor, y: torch.Tensor, group: torch.Tensor) -> 
     return torch.nn.functional.softplus(-diff[better]).mean()
 
 
+def listwise_loss(
+    logits: torch.Tensor, ged: torch.Tensor, mean_size: torch.Tensor, group: torch.Tensor, temperature: float
+) -> torch.Tensor:
+    """Cross-entropy of a softmax over each group's predicted distances (read off the predicted
+    similarity, -mean_size * log p) against the uniform distribution over its exact-GED best
+    candidates: what the sequencer does with the scores is pick the best one, and a distance
+    gap of one edit among twenty vertices is a similarity gap the regression alone blurs."""
+    distance = -mean_size * torch.nn.functional.logsigmoid(logits)
+    losses = []
+    for g in torch.unique(group):
+        members = group == g
+        if int(members.sum()) < 2:
+            continue
+        d, true = distance[members], ged[members]
+        best = (true == true.min()).float()
+        losses.append(-(best / best.sum() * torch.log_softmax(-d / temperature, 0)).sum())
+    if not losses:
+        return logits.sum() * 0.0
+    return torch.stack(losses).mean()
+
+
 def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256, aligned: dict | None = None) -> dict:
     """Similarity MSE and how often the model's pick is an exact-GED pick, per decision."""
     model.eval()
@@ -158,7 +189,7 @@ def train_sequencer(
     if not train:
         raise ValueError(f"{data} holds no training pairs")
     torch.manual_seed(tc.seed)  # parameter initialisation only; training draws from its generators
-    model = SimGNN(mc)
+    model = SimGNN.from_pretrained(tc.init_from) if tc.init_from else SimGNN(mc)
     opt = torch.optim.Adam(model.parameters(), lr=tc.lr, weight_decay=tc.weight_decay)
     ckpt = out / "checkpoint"
     tensors, meta, start = resume_point(ckpt, resume, "epoch")
@@ -172,7 +203,7 @@ def train_sequencer(
         log_path.write_text("epoch,train_loss,test_mse,pick_agreement,seconds\n")
     loss_fn = torch.nn.BCEWithLogitsLoss()
     aligned: dict = {}  # each pair's alignment, computed in its first epoch
-    rank_term = {"difference": difference_loss, "logistic": ranking_loss}[tc.rank_loss]
+    rank_term = {"difference": difference_loss, "logistic": ranking_loss}.get(tc.rank_loss)
     result: dict = {}
     last = tc.epochs if stop_after is None else min(tc.epochs, stop_after)
     for epoch in range(start, last):
@@ -192,7 +223,13 @@ def train_sequencer(
                 group = torch.tensor(
                     [hash((p.scene, p.state)) if p.removed is not None else -1 - i for i, p in enumerate(chunk)]
                 )
-                loss = loss + tc.rank_weight * rank_term(logits, y, group)
+                if tc.rank_loss == "listwise":
+                    ged = torch.tensor([float(p.ged) for p in chunk])
+                    size = torch.tensor([(len(p.labels1) + len(p.labels2)) / 2 for p in chunk])
+                    term = listwise_loss(logits, ged, size, group, tc.rank_temperature)
+                else:
+                    term = rank_term(logits, y, group)
+                loss = loss + tc.rank_weight * term
             opt.zero_grad()
             loss.backward()
             opt.step()
