@@ -157,3 +157,22 @@ def test_the_row_minimum_pre_prune_changes_no_search(monkeypatch):
     children = ged._Problem.children
     monkeypatch.setattr(ged._Problem, "children", lambda self, *a: children(self, *a[:6]))
     assert [graph_edit_distance(*g1, *g2) for g1, g2 in pairs] == with_prune
+
+
+def test_the_star_lower_bound_never_exceeds_the_distance_and_is_sometimes_tight():
+    from declutter.graphs.ged import star_lower_bound
+
+    rng = np.random.default_rng(5)
+    tight = 0
+    for _ in range(60):
+        l1, a1 = _random(rng, int(rng.integers(1, 9)))
+        l2, a2 = _random(rng, int(rng.integers(1, 9)))
+        d = graph_edit_distance(l1, a1, l2, a2).distance
+        lb = star_lower_bound(l1, a1, l2, a2)
+        assert 0 <= lb <= d and lb == star_lower_bound(l2, a2, l1, a1)
+        tight += lb == d
+    assert 0 < tight < 60
+    l1, a1 = _random(rng, 6)
+    assert star_lower_bound(l1, a1, l1, a1) == 0
+    empty = np.zeros((0, 0), bool)
+    assert star_lower_bound([], empty, l1, a1) == 6 + a1.sum() // 2 == graph_edit_distance([], empty, l1, a1).distance

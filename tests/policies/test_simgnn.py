@@ -58,3 +58,51 @@ def test_weights_of_another_architecture_are_refused(tmp_path):
     (tmp_path / "m" / "config.json").write_text(cfg)
     with pytest.raises(ValueError, match="do not fit"):
         SimGNN.from_pretrained(tmp_path / "m")
+
+
+def test_cross_messages_follow_the_mapping_and_keep_vertex_order_invariance(tmp_path):
+    from dataclasses import replace
+
+    import torch
+
+    from declutter.policies.simgnn.alignment import align
+    from declutter.policies.simgnn.modeling import batch_graphs, batch_mappings, graph_features
+
+    cfg = replace(TINY, cross_messages=True)
+    with torch.random.fork_rng():
+        torch.manual_seed(0)
+        model = SimGNN(cfg).eval()
+    s = model.similarity([G1], GOAL)
+    perm = [0, 3, 2, 1]
+    shuffled = _graph([G1.labels[p] for p in perm], [(perm.index(i), perm.index(j)) for i, j in G1.edges])
+    assert np.allclose(model.similarity([shuffled], GOAL), s, atol=1e-6)
+    # The messages reach the embeddings: without them the pair embeds otherwise.
+    al = align(G1, GOAL)
+    x1, x2 = encode_pair(G1, GOAL, cfg, alignment=al)
+    g1, g2 = batch_graphs([x1], [G1.adjacency]), batch_graphs([x2], [GOAL.adjacency])
+    mapping = batch_mappings([al], len(G1), len(GOAL))
+    assert mapping.sum() == 3  # robot, 7 and 8 onto theirs; the non-target onto nothing
+    with torch.no_grad():
+        u1, _ = model.embed_pair(g1, g2, mapping)
+        u1_alone, _ = model.embed_pair(g1, g2, torch.zeros_like(mapping))
+    assert not torch.allclose(u1, u1_alone)
+    model.save_pretrained(tmp_path / "m")
+    assert SimGNN.from_pretrained(tmp_path / "m").config.cross_messages
+    with pytest.raises(ValueError, match="mapping"):  # forgotten: a clear error, not a shape error
+        model(g1, g2, torch.from_numpy(graph_features(G1, GOAL, cfg, al)[None]))
+    with pytest.raises(ValueError, match="alignment_features"):
+        replace(TINY, cross_messages=True, alignment_features=False, bound_skip=False)
+
+
+def test_the_star_bound_joins_the_head_features():
+    from dataclasses import replace
+
+    from declutter.graphs.ged import star_lower_bound
+    from declutter.policies.simgnn.modeling import graph_features
+
+    cfg = replace(TINY, star_bound=True)
+    f, plain = graph_features(G1, GOAL, cfg), graph_features(G1, GOAL, TINY)
+    assert len(f) == cfg.graph_feature_dim == len(plain) + 2 and np.allclose(f[: len(plain)], plain)
+    lb = star_lower_bound(G1.labels, G1.adjacency, GOAL.labels, GOAL.adjacency)
+    assert f[-2] == pytest.approx(lb / 3.5) and f[-1] == pytest.approx(np.exp(-lb / 3.5))
+    assert SimGNN(cfg).eval().similarity([G1], GOAL).shape == (1,)

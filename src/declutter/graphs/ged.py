@@ -222,6 +222,26 @@ def _solve(p: _Problem, max_nodes: int | None) -> GEDResult:
     return GEDResult(int(best), tuple(int(x) for x in best_map), nodes, exact)
 
 
+def star_lower_bound(labels1, adjacency1, labels2, adjacency2) -> int:
+    """A lower bound on the GED from one optimal assignment of vertices (the root of the
+    search's bound, with no vertex mapped yet): a vertex mapped onto another costs the
+    relabelling and half their degree difference, an unused vertex of the larger graph its
+    insertion and half its degree. Tighter than label and edge counts; one assignment."""
+    labels1, a1 = _as_arrays(labels1, adjacency1)
+    labels2, a2 = _as_arrays(labels2, adjacency2)
+    if len(labels1) > len(labels2):
+        labels1, a1, labels2, a2 = labels2, a2, labels1, a1
+    if not labels2:
+        return 0
+    p = _Problem(labels1, a1, labels2, a2)
+    ins = 1.0 + p.a2.sum(1) / 2.0
+    if p.n1 == 0:
+        return int(math.ceil(ins.sum() - 1e-9))
+    reduced = p.relabel + np.abs(p.a1.sum(1)[:, None] - p.a2.sum(1)[None, :]) / 2.0 - ins[None, :]
+    rows, cols = linear_sum_assignment(reduced)
+    return int(math.ceil(reduced[rows, cols].sum() + ins.sum() - 1e-9))
+
+
 def upper_bounds(pairs) -> list[GEDResult]:
     """The search's first upper bound for each ``(labels1, adjacency1, labels2, adjacency2)``:
     equal labels mapped onto each other, then local search, no branching (``exact=False``;

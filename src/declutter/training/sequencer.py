@@ -23,7 +23,7 @@ from tqdm import tqdm
 from declutter.agents.sequencers.graph import ged_similarity
 from declutter.policies.simgnn import SimGNN, SimGNNConfig, encode_pair
 from declutter.policies.simgnn.alignment import align
-from declutter.policies.simgnn.modeling import batch_graphs, graph_features
+from declutter.policies.simgnn.modeling import batch_graphs, batch_mappings, graph_features
 from declutter.training.checkpoint import load_training_state, save_training_state
 from declutter.training.graph_pairs import GraphPair, load_pairs
 from declutter.training.loop import finish_training, resume_point, set_cosine_lr
@@ -61,7 +61,7 @@ RANK_LOSSES = ("difference", "logistic", "listwise")
 
 def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator | None, aligned: dict | None = None):
     """``aligned``: a cache of each pair's :func:`align` (the same every epoch), by ``id``."""
-    g1s, g2s, x1, x2, y, extra = [], [], [], [], [], []
+    g1s, g2s, x1, x2, y, extra, alignments = [], [], [], [], [], [], []
     for p in pairs:
         g1, g2 = p.graphs()
         al = None
@@ -73,17 +73,15 @@ def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator |
                     aligned[id(p)] = al
         a, b = encode_pair(g1, g2, cfg, rng, alignment=al)
         extra.append(graph_features(g1, g2, cfg, al))
+        alignments.append(al)
         g1s.append(g1.adjacency)
         g2s.append(g2.adjacency)
         x1.append(a)
         x2.append(b)
         y.append(ged_similarity(p.ged, len(g1), len(g2)))
-    return (
-        batch_graphs(x1, g1s),
-        batch_graphs(x2, g2s),
-        torch.from_numpy(np.stack(extra)),
-        torch.tensor(y, dtype=torch.float32),
-    )
+    b1, b2 = batch_graphs(x1, g1s), batch_graphs(x2, g2s)
+    mapping = batch_mappings(alignments, b1[0].shape[1], b2[0].shape[1]) if cfg.cross_messages else None
+    return b1, b2, torch.from_numpy(np.stack(extra)), torch.tensor(y, dtype=torch.float32), mapping
 
 
 def _decision_batches(pairs: list[GraphPair], batch_size: int, rng: np.random.Generator) -> list[list[int]]:
@@ -151,8 +149,8 @@ def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256,
     preds, truth = [], []
     with torch.no_grad():
         for i in range(0, len(pairs), batch_size):
-            g1, g2, extra, y = _batch(pairs[i : i + batch_size], model.config, None, aligned)
-            preds.append(torch.sigmoid(model(g1, g2, extra)))
+            g1, g2, extra, y, mapping = _batch(pairs[i : i + batch_size], model.config, None, aligned)
+            preds.append(torch.sigmoid(model(g1, g2, extra, mapping)))
             truth.append(y)
     pred = torch.cat(preds).numpy() if preds else np.zeros(0)
     true = torch.cat(truth).numpy() if truth else np.zeros(0)
@@ -215,8 +213,8 @@ def train_sequencer(
         batches = _decision_batches(train, tc.batch_size, rng)
         for idx in tqdm(batches, desc=f"epoch {epoch + 1}/{tc.epochs}", disable=not progress, leave=False):
             chunk = [train[k] for k in idx]
-            g1, g2, extra, y = _batch(chunk, model.config, rng, aligned)
-            logits = model(g1, g2, extra)
+            g1, g2, extra, y, mapping = _batch(chunk, model.config, rng, aligned)
+            logits = model(g1, g2, extra, mapping)
             loss = loss_fn(logits, y)
             if tc.rank_weight > 0:
                 # Only candidates (a removed object) compete; the state's own pair does not.

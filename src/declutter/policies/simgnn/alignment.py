@@ -13,11 +13,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from declutter.graphs.ged import GEDResult, graph_edit_distance, upper_bounds
+from declutter.graphs.ged import GEDResult, graph_edit_distance, star_lower_bound, upper_bounds
 from declutter.graphs.scene_graph import SceneGraph
 
 NODE_FEATURES = 4  # relabelled, unmapped, edges kept, edges lost
 PAIR_FEATURES = 4  # upper and lower bound, as distances and as similarities
+STAR_FEATURES = 2  # the star lower bound, as a distance and as a similarity
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,7 @@ class Alignment:
     lower: float  # label multisets and edge counts: no mapping does better
     nodes1: np.ndarray  # (n1, NODE_FEATURES)
     nodes2: np.ndarray  # (n2, NODE_FEATURES)
+    image: np.ndarray | None = None  # (n1,) the mapping: the vertex of g2 each of g1's goes to, -1 none
 
     def pair_features(self, n1: int, n2: int) -> np.ndarray:
         half = max((n1 + n2) / 2.0, 1.0)
@@ -48,6 +50,14 @@ def _vertex_features(a: np.ndarray, b: np.ndarray, labels_a, labels_b, image: np
     out[:, 2] = kept / 5.0
     out[:, 3] = (a.sum(1) - kept) / 5.0
     return out
+
+
+def star_features(g1: SceneGraph, g2: SceneGraph) -> np.ndarray:
+    """The star lower bound (``graphs.ged.star_lower_bound``, one assignment), as a distance
+    and as a similarity: tighter than :attr:`Alignment.lower`."""
+    half = max((len(g1) + len(g2)) / 2.0, 1.0)
+    s = star_lower_bound(g1.labels, g1.adjacency, g2.labels, g2.adjacency) / half
+    return np.array([s, np.exp(-s)], dtype=np.float32)
 
 
 def align(g1: SceneGraph, g2: SceneGraph) -> Alignment:
@@ -76,4 +86,5 @@ def _alignment(g1: SceneGraph, g2: SceneGraph, r: GEDResult) -> Alignment:
         float(lower),
         _vertex_features(a1, a2, g1.labels, g2.labels, image),
         _vertex_features(a2, a1, g2.labels, g1.labels, inverse),
+        image,
     )

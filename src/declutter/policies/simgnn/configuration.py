@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from declutter.policies.pretrained import JsonConfig
-from declutter.policies.simgnn.alignment import NODE_FEATURES, PAIR_FEATURES
+from declutter.policies.simgnn.alignment import NODE_FEATURES, PAIR_FEATURES, STAR_FEATURES
 
 
 @dataclass(frozen=True)
@@ -23,16 +23,28 @@ class SimGNNConfig(JsonConfig):
     # The output is a correction to that mapping's similarity (its logit is added), so the
     # network starts from the bound and learns how far below it the exact distance lies.
     bound_skip: bool = True
+    # Messages across the pair along the alignment's mapping at every GCN layer (in the spirit
+    # of graph matching networks): a vertex sees what its image's neighbourhood looks like, so
+    # the network can count the edges the mapping keeps and loses further than one hop.
+    cross_messages: bool = False
+    # To the head: the star lower bound (``graphs.ged.star_lower_bound``) beside the other two.
+    star_bound: bool = False
 
     @classmethod
     def from_dict(cls, d: dict):
         # Configs saved before the alignment features existed (session 9's weights) lack the
         # keys; their models were built without them.
-        return super().from_dict({"alignment_features": False, "bound_skip": False, **d})
+        return super().from_dict(
+            {"alignment_features": False, "bound_skip": False, "cross_messages": False, "star_bound": False, **d}
+        )
 
     def __post_init__(self):
         if self.bound_skip and not self.alignment_features:
             raise ValueError("bound_skip adds the alignment's bound: it needs alignment_features")
+        if self.star_bound and not self.alignment_features:
+            raise ValueError("star_bound comes with the alignment: it needs alignment_features")
+        if self.cross_messages and not self.alignment_features:
+            raise ValueError("cross_messages follow the alignment's mapping: they need alignment_features")
 
     @property
     def in_features(self) -> int:
@@ -45,7 +57,11 @@ class SimGNNConfig(JsonConfig):
 
     @property
     def graph_feature_dim(self) -> int:
-        return self._size_features + (PAIR_FEATURES if self.alignment_features else 0)
+        return (
+            self._size_features
+            + (PAIR_FEATURES if self.alignment_features else 0)
+            + (STAR_FEATURES if self.star_bound else 0)
+        )
 
     @property
     def _size_features(self) -> int:

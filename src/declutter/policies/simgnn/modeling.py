@@ -15,7 +15,7 @@ from torch import nn
 
 from declutter.graphs.scene_graph import NON_TARGET, ROBOT, SceneGraph
 from declutter.policies.pretrained import Pretrained
-from declutter.policies.simgnn.alignment import Alignment, align, align_all
+from declutter.policies.simgnn.alignment import Alignment, align, align_all, star_features
 from declutter.policies.simgnn.configuration import SimGNNConfig
 
 
@@ -70,8 +70,23 @@ def graph_features(
         e1, e2 = g1.adjacency.sum() / 2, g2.adjacency.sum() / 2
         parts += [len(g1) / 20, len(g2) / 20, e1 / 40, e2 / 40, shared / 20]
     if cfg.alignment_features:
-        parts += (alignment or align(g1, g2)).pair_features(len(g1), len(g2)).tolist()
+        alignment = alignment or align(g1, g2)
+        parts += alignment.pair_features(len(g1), len(g2)).tolist()
+        if cfg.star_bound:
+            parts += star_features(g1, g2).tolist()
     return np.array(parts, dtype=np.float32)
+
+
+def batch_mappings(alignments: list[Alignment], n1: int, n2: int) -> torch.Tensor:
+    """(B, n1, n2) 0/1: vertex i of the first graph maps onto vertex j of the second, padded
+    to the batch's graph sizes."""
+    p = torch.zeros(len(alignments), n1, n2)
+    for b, al in enumerate(alignments):
+        if al is None or al.image is None:
+            raise ValueError("cross_messages need each pair's alignment mapping (Alignment.image)")
+        rows = np.flatnonzero(al.image >= 0)
+        p[b, torch.from_numpy(rows), torch.from_numpy(al.image[rows])] = 1.0
+    return p
 
 
 def batch_graphs(features: list[np.ndarray], adjacency: list[np.ndarray]):
@@ -100,6 +115,8 @@ class SimGNN(Pretrained, nn.Module):
         self.config = cfg = config or SimGNNConfig()
         dims = (cfg.in_features, *cfg.gcn_dims)
         self.gcn = nn.ModuleList(nn.Linear(a, b) for a, b in zip(dims[:-1], dims[1:]))
+        if cfg.cross_messages:
+            self.cross = nn.ModuleList(nn.Linear(a, b, bias=False) for a, b in zip(dims[:-1], dims[1:]))
         d = cfg.gcn_dims[-1]
         self.attention = nn.Linear(d, d, bias=False)
         self.ntn_w = nn.Parameter(torch.empty(cfg.tensor_neurons, d, d))
@@ -120,6 +137,15 @@ class SimGNN(Pretrained, nn.Module):
                 x = torch.relu(x)
         return x * mask[..., None]
 
+    def embed_pair(self, g1, g2, mapping):
+        """Both graphs' GCN layers, each vertex also told its mapped partner's features."""
+        (x1, a1, m1), (x2, a2, m2) = g1, g2
+        for i, (layer, cross) in enumerate(zip(self.gcn, self.cross)):
+            y1 = a1 @ layer(x1) + mapping @ cross(x2)
+            y2 = a2 @ layer(x2) + mapping.transpose(1, 2) @ cross(x1)
+            x1, x2 = (torch.relu(y1), torch.relu(y2)) if i < len(self.gcn) - 1 else (y1, y2)
+        return x1 * m1[..., None], x2 * m2[..., None]
+
     def pool(self, u, mask):
         mean = u.sum(1) / mask.sum(1, keepdim=True).clamp(min=1.0)
         context = torch.tanh(self.attention(mean))  # (B, d)
@@ -135,10 +161,16 @@ class SimGNN(Pretrained, nn.Module):
         h = torch.zeros(len(s), bins).scatter_add_(1, idx, valid)
         return h / h.sum(1, keepdim=True).clamp(min=1.0)
 
-    def forward(self, g1, g2, extra=None):
+    def forward(self, g1, g2, extra=None, mapping=None):
         """``g1``, ``g2``: (X, A-hat, mask) batches from :func:`batch_graphs`; ``extra``: (B, 5)
-        :func:`graph_features` when the config uses them. Returns logits (B,)."""
-        u1, u2 = self.embed(*g1), self.embed(*g2)
+        :func:`graph_features` when the config uses them; ``mapping``: :func:`batch_mappings`,
+        with ``cross_messages``. Returns logits (B,)."""
+        if self.config.cross_messages:
+            if mapping is None:
+                raise ValueError("this SimGNN passes messages across the pair: pass mapping=batch_mappings(...)")
+            u1, u2 = self.embed_pair(g1, g2, mapping)
+        else:
+            u1, u2 = self.embed(*g1), self.embed(*g2)
         h1, h2 = self.pool(u1, g1[2]), self.pool(u2, g2[2])
         bilinear = torch.einsum("bi,kij,bj->bk", h1, self.ntn_w, h2)
         ntn = torch.relu(bilinear + self.ntn_v(torch.cat([h1, h2], dim=1)))
@@ -164,4 +196,5 @@ class SimGNN(Pretrained, nn.Module):
         g1 = batch_graphs([p[0] for p in pairs], [g.adjacency for g in graphs])
         g2 = batch_graphs([p[1] for p in pairs], [goal.adjacency] * len(graphs))
         extra = torch.from_numpy(np.stack([graph_features(g, goal, cfg, al) for g, al in zip(graphs, aligned)]))
-        return torch.sigmoid(self(g1, g2, extra)).numpy().astype(float)
+        mapping = batch_mappings(aligned, g1[0].shape[1], g2[0].shape[1]) if cfg.cross_messages else None
+        return torch.sigmoid(self(g1, g2, extra, mapping)).numpy().astype(float)
