@@ -28,6 +28,8 @@ from declutter.training.checkpoint import load_training_state, save_training_sta
 from declutter.training.graph_pairs import GraphPair, load_pairs
 from declutter.training.loop import finish_training, resume_point, set_cosine_lr
 
+RANK_LOSSES = ("difference", "logistic", "listwise")
+
 
 @dataclass
 class SequencerTrainConfig:
@@ -46,7 +48,8 @@ class SequencerTrainConfig:
     # "listwise": a softmax over one decision's candidates of their predicted distances, against
     # the exact-GED best ones (``listwise_loss``); ``rank_temperature`` is in GED units.
     rank_temperature: float = 0.5
-    # Start from these SimGNN weights (a fine-tune) instead of a fresh initialisation.
+    # Start from these SimGNN weights (a fine-tune) instead of a fresh initialisation; their
+    # config replaces ``train_sequencer``'s ``model_cfg``.
     init_from: str | None = None
 
     def __post_init__(self):
@@ -54,9 +57,6 @@ class SequencerTrainConfig:
             raise ValueError(f"unknown rank_loss {self.rank_loss!r}; choose {', '.join(RANK_LOSSES)}")
         if self.rank_temperature <= 0:
             raise ValueError(f"rank_temperature must be > 0, not {self.rank_temperature}")
-
-
-RANK_LOSSES = ("difference", "logistic", "listwise")
 
 
 def _batch(pairs: list[GraphPair], cfg: SimGNNConfig, rng: np.random.Generator | None, aligned: dict | None = None):
