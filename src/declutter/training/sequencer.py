@@ -143,6 +143,17 @@ def listwise_loss(
     return torch.stack(losses).mean()
 
 
+def _rank_term(
+    tc: SequencerTrainConfig, logits: torch.Tensor, y: torch.Tensor, group: torch.Tensor, chunk: list[GraphPair]
+) -> torch.Tensor:
+    """``tc.rank_loss`` over the candidates of each decision in the batch."""
+    if tc.rank_loss == "listwise":
+        ged = torch.tensor([float(p.ged) for p in chunk])
+        size = torch.tensor([(len(p.labels1) + len(p.labels2)) / 2 for p in chunk])
+        return listwise_loss(logits, ged, size, group, tc.rank_temperature)
+    return {"difference": difference_loss, "logistic": ranking_loss}[tc.rank_loss](logits, y, group)
+
+
 def evaluate_pairs(model: SimGNN, pairs: list[GraphPair], batch_size: int = 256, aligned: dict | None = None) -> dict:
     """Similarity MSE and how often the model's pick is an exact-GED pick, per decision."""
     model.eval()
@@ -201,7 +212,6 @@ def train_sequencer(
         log_path.write_text("epoch,train_loss,test_mse,pick_agreement,seconds\n")
     loss_fn = torch.nn.BCEWithLogitsLoss()
     aligned: dict = {}  # each pair's alignment, computed in its first epoch
-    rank_term = {"difference": difference_loss, "logistic": ranking_loss}.get(tc.rank_loss)
     result: dict = {}
     last = tc.epochs if stop_after is None else min(tc.epochs, stop_after)
     for epoch in range(start, last):
@@ -221,13 +231,7 @@ def train_sequencer(
                 group = torch.tensor(
                     [hash((p.scene, p.state)) if p.removed is not None else -1 - i for i, p in enumerate(chunk)]
                 )
-                if tc.rank_loss == "listwise":
-                    ged = torch.tensor([float(p.ged) for p in chunk])
-                    size = torch.tensor([(len(p.labels1) + len(p.labels2)) / 2 for p in chunk])
-                    term = listwise_loss(logits, ged, size, group, tc.rank_temperature)
-                else:
-                    term = rank_term(logits, y, group)
-                loss = loss + tc.rank_weight * term
+                loss = loss + tc.rank_weight * _rank_term(tc, logits, y, group, chunk)
             opt.zero_grad()
             loss.backward()
             opt.step()
