@@ -207,3 +207,30 @@ def test_an_object_carried_and_set_down_is_reported_with_the_table_free_before()
     assert down.placed_instance(PerceivedScene(after.current, goal, {4: 7, 2: None}, done=set())) is None
     seq.observe_carried(3, (0.6, 0.15))  # no such instance: nothing is reported
     assert seq._set_down is down
+
+
+def test_a_target_set_down_off_its_goal_waits_until_something_is_picked_up_near_that_goal():
+    # Non-target 2 lies beside target 1's goal, grazing it too little for the sequencer's rule;
+    # the placer found the goal taken and buffered 1. Ranked first again, 1 was buffered again.
+    goal = _map((0.6, 0.0, 0.03, 7))
+    current = _map((0.4, 0.1, 0.02, 1), (0.6, 0.048, 0.02, 2), (0.45, -0.2, 0.02, 3))
+    match = {1: 7, 2: None, 3: None}
+    scene = PerceivedScene(current, goal, match, done=set())
+    assert not scene.goal_taken(1)
+    seq = _sequencer(ExactGEDScorer())
+    seq.reset(ground_truth=object())
+    assert seq.rank(scene)[0] == 1
+    seq.last_scene = scene
+    seq.observe_carried(1, (0.42, 0.1), "goal")  # set down at its goal: nothing is declined
+    assert seq.rank(scene)[0] == 1
+    seq.observe_carried(1, (0.42, 0.1), "buffer")
+    assert 1 not in seq.rank(scene) and seq.last["declined"] == [7]
+    seq.observe_carried(3, (0.5, -0.25), "bin")  # picked up far from the goal: 1 still waits
+    assert 1 not in seq.rank(scene)
+    seq.observe_carried(2, (0.5, 0.3), None)  # the grazing neighbour has left
+    assert seq.rank(scene)[0] == 1 and seq.last["declined"] == []
+    # With nothing else to move, a declined target is still offered.
+    alone = PerceivedScene(_map((0.4, 0.1, 0.02, 1)), goal, {1: 7}, done=set())
+    seq.last_scene = alone
+    seq.observe_carried(1, (0.42, 0.1), "back")
+    assert seq.rank(alone) == [1]

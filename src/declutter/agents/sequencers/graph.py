@@ -13,6 +13,7 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import ndimage
 
 from declutter.agents.base import Observation, Sequencer
 from declutter.agents.graspers.masks import STRAY_BASE
@@ -35,6 +36,14 @@ from declutter.simulation.heightmap import WorkspaceConfig
 LAST_RESORT_TRIES = 2
 LAST_RESORT_RADIUS_M = 0.03
 LAST_RESORT_SPILL_CELLS = 100  # 4 cm²; ``perceive`` splits off spills of SPILL_CELLS (12 cm²)
+# A target the placer set down off its goal (``Action.info["to"]``) had its goal taken by the
+# placer's rule, which may see more than ``PerceivedScene.goal_taken`` does (placed neighbours,
+# a few cells of overlap). It waits as a taken one until an object is picked up from within
+# DECLINED_MARGIN_CELLS of that goal. Without this, seq-20 episode 4 (oracle placer, no graph)
+# moved the foam brick from buffer to buffer 3 cm apart 8 times, and a spoon 26 times, while a
+# ball grazed each goal (70 steps, lower bound 21).
+DECLINED_PLACES = frozenset({"buffer", "buffer on a goal", "back"})
+DECLINED_MARGIN_CELLS = 15  # 3 cm
 
 
 def ged_similarity(ged: float, n1: int, n2: int) -> float:
@@ -116,6 +125,7 @@ class GraphSequencer(Sequencer):
         self._last_resort_tried: list[np.ndarray] = []
         self._set_down: SetDown | None = None
         self._own: dict[int, np.ndarray] = {}
+        self._declined: dict[int, np.ndarray] = {}
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
@@ -127,6 +137,7 @@ class GraphSequencer(Sequencer):
         self._last_resort_tried: list[np.ndarray] = []  # where _last_resort sent the grasper
         self._set_down: SetDown | None = None  # the object just set down, for the next perceive
         self._own: dict[int, np.ndarray] = {}  # goal id -> footprint of its object as the robot set it down
+        self._declined: dict[int, np.ndarray] = {}  # goal id -> its footprint grown (DECLINED_PLACES)
 
     def order(self, obs: Observation) -> list[int]:
         settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
@@ -182,18 +193,30 @@ class GraphSequencer(Sequencer):
             self._last_resort_tried.append(out[0][1])
         return [i for i, _ in out]
 
-    def observe_carried(self, i: int, xy: tuple[float, float]) -> None:
+    def observe_carried(self, i: int, xy: tuple[float, float], to: str | None = None) -> None:
         """Object ``i`` of the last decision was carried and set down with the grasp point over
-        ``xy`` (world, m): the matcher passes its pairing to what lies there now, and its spill on
-        what was free table stays part of it (``graphs.perceived.SetDown``)."""
+        ``xy`` (world, m), where the placer meant it to go ``to`` ("goal", "buffer", ...): the
+        matcher passes its pairing to what lies there now, its spill on what was free table
+        stays part of it (``graphs.perceived.SetDown``), and a target set down off its goal
+        waits for it to clear (``DECLINED_PLACES``)."""
         scene = self.last_scene
         if scene is None or i >= STRAY_BASE or not (scene.current == i).any():
             return
+        self._note_declined(scene, i, to)
         cell = self.cfg.workspace.to_pixel(*xy)
         self.matcher.observe_carried(i, cell)
         if self.cfg.keep_set_down_spills:  # else nothing reads the set-down memory
             self._own.pop(scene.match.get(i), None)  # it lies elsewhere now
             self._set_down = SetDown(cell, (scene.current < 0) | (scene.current == i))
+
+    def _note_declined(self, scene: PerceivedScene, i: int, to: str | None) -> None:
+        """Goals an object was picked up near may be free now; the goal of a target set down
+        off it is taken, as the placer sees it."""
+        picked = scene.current == i
+        self._declined = {g: zone for g, zone in self._declined.items() if not (zone & picked).any()}
+        g = scene.match.get(i)
+        if g is not None and to in DECLINED_PLACES and (goal := scene.goal == g).any():
+            self._declined[g] = ndimage.binary_dilation(goal, iterations=DECLINED_MARGIN_CELLS)
 
     def image_mask(self, i: int) -> np.ndarray:
         """(H, W) bool: the camera pixels of object ``i`` of the last decision's order, an
@@ -231,7 +254,7 @@ class GraphSequencer(Sequencer):
                 self._goal_cache = (key, scene.goal_graph(self.cfg.workspace, self.cfg.graph))
             goal = self._goal_cache[1]
             score = self.scorer.similarity(without, goal)
-        taken = [scene.goal_taken(i) for i in candidates]
+        taken = [scene.goal_taken(i) or scene.match.get(i) in self._declined for i in candidates]
         # A non-target in nobody's way (it lies on no goal and its removal opens no target a
         # straight path from the robot) waits until the targets are placed: the bin is for
         # good, and with fewer objects about the matcher may yet find it a goal (``perceive``).
@@ -246,7 +269,12 @@ class GraphSequencer(Sequencer):
             and (scene.may_be_target(i) or not (robot_neighbours(without[k]) & targets) - reach)
             for k, i in enumerate(candidates)
         ]
-        self.last = {"candidates": candidates, "score": np.asarray(score).tolist(), "goal_taken": taken}
+        self.last = {
+            "candidates": candidates,
+            "score": np.asarray(score).tolist(),
+            "goal_taken": taken,
+            "declined": sorted(self._declined),
+        }
         # A target whose goal is covered can only go to a buffer: it comes after the others, in
         # score order, and only if it covers another goal itself (a swap cycle); one that blocks
         # nothing waits for its goal to clear, so no target is shuttled between buffers. A
