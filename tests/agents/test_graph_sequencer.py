@@ -221,16 +221,16 @@ def test_a_target_set_down_off_its_goal_waits_until_something_is_picked_up_near_
     seq.reset(ground_truth=object())
     assert seq.rank(scene)[0] == 1
     seq.last_scene = scene
-    seq.observe_carried(1, (0.42, 0.1), "goal")  # set down at its goal: nothing is declined
+    seq.observe_carried(1, (0.42, 0.1))  # set down at its goal, or off a goal out of reach: nothing waits
     assert seq.rank(scene)[0] == 1
-    seq.observe_carried(1, (0.42, 0.1), "buffer")
+    seq.observe_carried(1, (0.42, 0.1), goal_taken=True)
     assert 1 not in seq.rank(scene) and seq.last["declined"] == [7]
-    seq.observe_carried(3, (0.5, -0.25), "bin")  # picked up far from the goal: 1 still waits
+    seq.observe_carried(3, (0.5, -0.25))  # picked up far from the goal: 1 still waits
     assert 1 not in seq.rank(scene)
-    seq.observe_carried(2, (0.5, 0.3), None)  # the grazing neighbour has left
+    seq.observe_carried(2, (0.5, 0.3))  # the grazing neighbour has left
     assert seq.rank(scene)[0] == 1 and seq.last["declined"] == []
     # With nothing else to move, a declined target is still offered.
     alone = PerceivedScene(_map((0.4, 0.1, 0.02, 1)), goal, {1: 7}, done=set())
     seq.last_scene = alone
-    seq.observe_carried(1, (0.42, 0.1), "back")
+    seq.observe_carried(1, (0.42, 0.1), goal_taken=True)
     assert seq.rank(alone) == [1]

@@ -186,9 +186,34 @@ def test_a_target_with_no_free_buffer_is_set_back_where_it_was_picked_once(monke
     depth = np.full((480, 640), 1.0, np.float32)
     obs = Observation(img, depth, img, depth, np.array([[615.0, 0, 320], [0, 615, 240], [0, 0, 1]]), np.eye(4), True)
     back = placer.plan(obs)
-    assert back.primitive == "place" and back.info["to"] == "back"
+    assert back.primitive == "place" and back.info["to"] == "back" and back.info["goal_taken"]
     assert (back.x, back.y, back.yaw) == (0.45, 0.02, 0.3)
     assert placer.plan(obs).primitive == "place_in_bin"  # that failed too: the bin, not a loop
+
+
+def test_the_placer_says_whether_it_buffered_a_target_because_its_goal_was_taken(monkeypatch):
+    """The sequencer makes such a target wait for its goal to clear; one buffered because its
+    goal was out of reach twice may be grasped again at once (another grasp may reach it)."""
+    from declutter.policies.place.policy import PlaceDecision
+
+    scene = _scene()
+    placer = _placer(scene)
+    img = np.zeros((480, 640, 3), np.uint8)
+    depth = np.full((480, 640), 1.0, np.float32)
+    obs = Observation(img, depth, img, depth, np.array([[615.0, 0, 320], [0, 615, 240], [0, 0, 1]]), np.eye(4), True)
+    buffer = PlaceDecision("buffer", 0.4, 0.1, 0.0)
+    monkeypatch.setattr(placer.policy, "decide_buffer", lambda *a, **k: buffer)
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.02, 0.3))
+    monkeypatch.setattr(placer.policy, "decide", lambda *a, **k: buffer)  # its goal is taken
+    taken = placer.plan(obs)
+    assert taken.info["to"] == "buffer" and taken.info["goal_taken"]
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.02, 0.3))
+    monkeypatch.setattr(placer.policy, "decide", lambda *a, **k: PlaceDecision("goal", 0.6, 0.1, 0.0))
+    for _ in range(2):  # two places at the goal the arm could not execute
+        tried = placer.plan(obs)
+        assert tried.info["to"] == "goal" and not tried.info["goal_taken"]
+    out_of_reach = placer.plan(obs)
+    assert out_of_reach.info["to"] == "buffer" and not out_of_reach.info["goal_taken"]
 
 
 def test_the_goal_view_tells_what_the_goal_image_does_not_see():

@@ -10,8 +10,8 @@ class _Sequencer:
     def order(self, obs):
         return [3]
 
-    def observe_carried(self, i, xy, to=None):
-        self.carried.append((i, xy, to))
+    def observe_carried(self, i, xy, goal_taken=False):
+        self.carried.append((i, xy, goal_taken))
 
 
 class _Grasper:
@@ -21,7 +21,7 @@ class _Grasper:
 
 class _Placer:
     def plan(self, obs):
-        return Action("place", 0.5, 0.1, info={"to": "buffer"})
+        return Action("place", 0.5, 0.1, info={"to": "buffer", "goal_taken": True})
 
 
 def _obs(holding: bool, outcome: str | None) -> Observation:
@@ -36,8 +36,8 @@ def test_the_sequencer_hears_where_a_placed_object_was_set_down_only_when_the_pl
     assert agent.act(_obs(False, None)).primitive == "grasp"
     assert agent.act(_obs(True, "ok")).primitive == "place"
     agent.act(_obs(False, "ok"))  # the place went through: the object lies at the place point
-    assert seq.carried == [(3, (0.5, 0.1), "buffer")]
+    assert seq.carried == [(3, (0.5, 0.1), True)]
     agent.act(_obs(True, "ok"))
     agent.act(_obs(False, "stuck"))  # set aside: not where the place put it
     agent.act(_obs(False, "nothing_grasped"))  # a missed grasp carries nothing
-    assert seq.carried == [(3, (0.5, 0.1), "buffer")]
+    assert seq.carried == [(3, (0.5, 0.1), True)]

@@ -130,11 +130,12 @@ class ModularAgent(Agent):
 
     def _report_carried(self, obs: Observation) -> None:
         """After a place the robot itself reports done (``Observation.last_outcome``), tell the
-        sequencer where it set the grasped object down and what the placer meant it for
-        (``Action.info["to"]``: "goal", "buffer", ...): its own move, not the simulator's state."""
+        sequencer where it set the grasped object down, and whether the placer set it there
+        because it found its goal taken (``Action.info["goal_taken"]``): its own move, not the
+        simulator's state."""
         placing, obj = self._placing, self._grasped
         self._placing, self._grasped = None, None
         if placing is None or obj is None or obs.last_outcome != "ok":
             return
         if hasattr(self.sequencer, "observe_carried"):
-            self.sequencer.observe_carried(obj, (placing.x, placing.y), placing.info.get("to"))
+            self.sequencer.observe_carried(obj, (placing.x, placing.y), bool(placing.info.get("goal_taken")))

@@ -44,7 +44,10 @@ class OraclePlacer(_OraclePart, Placer):
         # Neighbours' surface points, once per decision: every candidate pose is checked against them.
         others = [gt.points(b) for b in gt.active() if b != held]
         obstacles = np.concatenate(others) if others else np.zeros((0, 3))
-        if not gt.goal_blockers(held) and repeats == 1:
+        # Whether the goal is taken, for the sequencer (``Action.info["goal_taken"]``): a target
+        # set down off its goal for that reason waits for it to clear.
+        taken = bool(gt.goal_blockers(held))
+        if not taken and repeats == 1:
             action = self._gripper_pose_for(held, goal.x, goal.y, goal.yaw, obstacles, symmetric=True)
             if action is not None:
                 action.info["to"] = "goal"
@@ -61,11 +64,18 @@ class OraclePlacer(_OraclePart, Placer):
         if buffer is None:  # clutter leaves no spot off every goal: another target's goal will do
             buffer = self._buffer_pose(held, obstacles, skip=skip, on_goals=True)
         if buffer is not None:
+            buffer.info["goal_taken"] = taken
             return buffer
         # Not even a goal is free (dense clutter, a long object): set it down where it was picked
         # up. The hand is still over that spot, which the lift has just freed; a target in the
         # bin is lost for good.
-        return Action("place", float(gpos[0]), float(gpos[1]), float(gyaw), info={"object": held, "to": "back"})
+        return Action(
+            "place",
+            float(gpos[0]),
+            float(gpos[1]),
+            float(gyaw),
+            info={"object": held, "to": "back", "goal_taken": taken},
+        )
 
     def _gripper_pose_for(
         self, body: int, x: float, y: float, yaw: float, obstacles: np.ndarray, symmetric: bool

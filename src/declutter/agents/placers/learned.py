@@ -144,14 +144,15 @@ class LearnedPlacer(Placer):
             return Action("place_in_bin", info={"why": "no free spot to bring a stray back to"})
         return Action("place", d.x, d.y, d.yaw, z=d.lift, info={"to": "back", "turn": 0.0})
 
-    def _put_back(self, grasp: Action, why: str) -> Action:
+    def _put_back(self, grasp: Action, why: str, goal_taken: bool = False) -> Action:
         """A target with nowhere to go is set down where it was picked up, once: the lift has
         just freed that spot and the arm reached it. Binned, it would be lost for good."""
         if not self._matched or self._put_back_tried:
             return Action("place_in_bin", info={"why": why})
         self._put_back_tried = True
         self.last = {"to": "back", "x": grasp.x, "y": grasp.y}
-        return Action("place", grasp.x, grasp.y, normalize_grasp_yaw(grasp.yaw), info={"to": "back", "why": why})
+        info = {"to": "back", "why": why, "goal_taken": goal_taken}
+        return Action("place", grasp.x, grasp.y, normalize_grasp_yaw(grasp.yaw), info=info)
 
     def _goal_view(self, obs: Observation):
         """(colour, height, unseen) of the goal image on the heightmap grid; ``unseen``: the
@@ -274,6 +275,9 @@ class LearnedPlacer(Placer):
         # The template is centred on the object, as in training, wherever it was grasped.
         anchor = grasp_point(view.mask, self.policy.workspace) if view.mask.any() else None
         avoid = self._failed_buffers
+        # ``PlacePolicy.decide`` buffers (or, with no free buffer, bins) a matched object only
+        # when its goal is taken; the sequencer hears it (``Action.info["goal_taken"]``).
+        goal_taken = False
         if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
             d = self.policy.decide_buffer(
                 view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid, goal_unseen=goal_unseen
@@ -297,6 +301,7 @@ class LearnedPlacer(Placer):
                 avoid_buffers=avoid,
                 goal_unseen=goal_unseen,
             )
+            goal_taken = d.to != "goal"
             if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
                 d = self.policy.decide_buffer(
                     view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid, goal_unseen=goal_unseen
@@ -308,7 +313,8 @@ class LearnedPlacer(Placer):
             self._last_buffer = (d.x, d.y)
         why = {} if self._matched else {"why": "unpaired while a goal is unfilled"}
         if d.to == "bin" and self._matched:  # a target with no free buffer
-            return self._put_back(grasp, "no free buffer")
+            return self._put_back(grasp, "no free buffer", goal_taken)
         if d.to == "bin":
             return Action("place_in_bin", info={"score": d.score, "none_logit": d.none_logit, **why})
-        return Action("place", d.x, d.y, d.yaw, z=d.lift, info={"to": d.to, "turn": d.turn, "score": d.score, **why})
+        info = {"to": d.to, "turn": d.turn, "score": d.score, "goal_taken": goal_taken, **why}
+        return Action("place", d.x, d.y, d.yaw, z=d.lift, info=info)

@@ -36,13 +36,14 @@ from declutter.simulation.heightmap import WorkspaceConfig
 LAST_RESORT_TRIES = 2
 LAST_RESORT_RADIUS_M = 0.03
 LAST_RESORT_SPILL_CELLS = 100  # 4 cm²; ``perceive`` splits off spills of SPILL_CELLS (12 cm²)
-# A target the placer set down off its goal (``Action.info["to"]``) had its goal taken by the
-# placer's rule, which may see more than ``PerceivedScene.goal_taken`` does (placed neighbours,
-# a few cells of overlap). It waits as a taken one until an object is picked up from within
-# DECLINED_MARGIN_CELLS of that goal. Without this, seq-20 episode 4 (oracle placer, no graph)
-# moved the foam brick from buffer to buffer 3 cm apart 8 times, and a spoon 26 times, while a
-# ball grazed each goal (70 steps, lower bound 21).
-DECLINED_PLACES = frozenset({"buffer", "buffer on a goal", "back"})
+# A target the placer set down off its goal because it found the goal taken
+# (``Action.info["goal_taken"]``) was judged by the placer's rule, which may see more than
+# ``PerceivedScene.goal_taken`` does (placed neighbours, a few cells of overlap). It waits as a
+# taken one until an object is picked up from within DECLINED_MARGIN_CELLS of that goal.
+# Without this, seq-20 episode 4 (oracle placer, no graph) moved the foam brick from buffer to
+# buffer 3 cm apart 8 times, and a spoon 26 times, while a ball grazed each goal (70 steps,
+# lower bound 21). A target buffered because its goal was out of reach from this grasp does not
+# wait: the next grasp may reach it.
 DECLINED_MARGIN_CELLS = 15  # 3 cm
 
 
@@ -137,7 +138,7 @@ class GraphSequencer(Sequencer):
         self._last_resort_tried: list[np.ndarray] = []  # where _last_resort sent the grasper
         self._set_down: SetDown | None = None  # the object just set down, for the next perceive
         self._own: dict[int, np.ndarray] = {}  # goal id -> footprint of its object as the robot set it down
-        self._declined: dict[int, np.ndarray] = {}  # goal id -> its footprint grown (DECLINED_PLACES)
+        self._declined: dict[int, np.ndarray] = {}  # goal id -> its footprint grown (DECLINED_MARGIN_CELLS)
 
     def order(self, obs: Observation) -> list[int]:
         settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
@@ -193,29 +194,29 @@ class GraphSequencer(Sequencer):
             self._last_resort_tried.append(out[0][1])
         return [i for i, _ in out]
 
-    def observe_carried(self, i: int, xy: tuple[float, float], to: str | None = None) -> None:
+    def observe_carried(self, i: int, xy: tuple[float, float], goal_taken: bool = False) -> None:
         """Object ``i`` of the last decision was carried and set down with the grasp point over
-        ``xy`` (world, m), where the placer meant it to go ``to`` ("goal", "buffer", ...): the
-        matcher passes its pairing to what lies there now, its spill on what was free table
-        stays part of it (``graphs.perceived.SetDown``), and a target set down off its goal
-        waits for it to clear (``DECLINED_PLACES``)."""
+        ``xy`` (world, m), off its goal if the placer found that ``goal_taken``: the matcher
+        passes its pairing to what lies there now, its spill on what was free table stays part
+        of it (``graphs.perceived.SetDown``), and a target set down off a taken goal waits for
+        it to clear (``DECLINED_MARGIN_CELLS``)."""
         scene = self.last_scene
         if scene is None or i >= STRAY_BASE or not (scene.current == i).any():
             return
-        self._note_declined(scene, i, to)
+        self._note_declined(scene, i, goal_taken)
         cell = self.cfg.workspace.to_pixel(*xy)
         self.matcher.observe_carried(i, cell)
         if self.cfg.keep_set_down_spills:  # else nothing reads the set-down memory
             self._own.pop(scene.match.get(i), None)  # it lies elsewhere now
             self._set_down = SetDown(cell, (scene.current < 0) | (scene.current == i))
 
-    def _note_declined(self, scene: PerceivedScene, i: int, to: str | None) -> None:
-        """Goals an object was picked up near may be free now; the goal of a target set down
-        off it is taken, as the placer sees it."""
+    def _note_declined(self, scene: PerceivedScene, i: int, goal_taken: bool) -> None:
+        """Goals an object was picked up near may be free now; the goal of a target the placer
+        set down off it, finding it taken, is taken."""
         picked = scene.current == i
         self._declined = {g: zone for g, zone in self._declined.items() if not (zone & picked).any()}
         g = scene.match.get(i)
-        if g is not None and to in DECLINED_PLACES and (goal := scene.goal == g).any():
+        if g is not None and goal_taken and (goal := scene.goal == g).any():
             self._declined[g] = ndimage.binary_dilation(goal, iterations=DECLINED_MARGIN_CELLS)
 
     def image_mask(self, i: int) -> np.ndarray:
