@@ -209,7 +209,7 @@ def test_an_object_carried_and_set_down_is_reported_with_the_table_free_before()
     assert seq._set_down is down
 
 
-def test_a_target_set_down_off_its_goal_waits_until_something_is_picked_up_near_that_goal():
+def test_a_target_set_down_off_its_goal_twice_waits_until_something_is_picked_up_near_that_goal():
     # Non-target 2 lies beside target 1's goal, grazing it too little for the sequencer's rule;
     # the placer found the goal taken and buffered 1. Ranked first again, 1 was buffered again.
     goal = _map((0.6, 0.0, 0.03, 7))
@@ -221,16 +221,36 @@ def test_a_target_set_down_off_its_goal_waits_until_something_is_picked_up_near_
     seq.reset(ground_truth=object())
     assert seq.rank(scene)[0] == 1
     seq.last_scene = scene
-    seq.observe_carried(1, (0.42, 0.1))  # set down at its goal, or off a goal out of reach: nothing waits
+    seq.observe_carried(1, (0.42, 0.1), goal_taken=True)  # once: the placer may set it down at its goal next time
     assert seq.rank(scene)[0] == 1
+    seq.observe_carried(1, (0.42, 0.1))  # set down at its goal, or off a goal out of reach: nothing waits
     seq.observe_carried(1, (0.42, 0.1), goal_taken=True)
+    assert seq.rank(scene)[0] == 1
+    seq.observe_carried(1, (0.42, 0.1), goal_taken=True)  # twice running
     assert 1 not in seq.rank(scene) and seq.last["declined"] == [7]
     seq.observe_carried(3, (0.5, -0.25))  # picked up far from the goal: 1 still waits
     assert 1 not in seq.rank(scene)
     seq.observe_carried(2, (0.5, 0.3))  # the grazing neighbour has left
     assert seq.rank(scene)[0] == 1 and seq.last["declined"] == []
-    # With nothing else to move, a declined target is still offered.
+    # With nothing else to move, a waiting target is still offered.
     alone = PerceivedScene(_map((0.4, 0.1, 0.02, 1)), goal, {1: 7}, done=set())
     seq.last_scene = alone
-    seq.observe_carried(1, (0.42, 0.1), goal_taken=True)
-    assert seq.rank(alone) == [1]
+    for _ in range(2):
+        seq.observe_carried(1, (0.42, 0.1), goal_taken=True)
+    assert seq.rank(alone) == [1] and seq.last["declined"] == [7]
+
+
+def test_a_waiting_target_on_another_goal_is_no_swap_cycle():
+    # Target 1 was set down on target 4's goal (no spot off the goals was free); its own goal,
+    # grazed by non-target 2, was found taken twice. The non-target goes first, not 1 again.
+    goal = _map((0.6, 0.0, 0.03, 7), (0.4, 0.1, 0.03, 8))
+    current = _map((0.4, 0.1, 0.02, 1), (0.6, 0.048, 0.02, 2), (0.45, -0.2, 0.02, 4))
+    scene = PerceivedScene(current, goal, {1: 7, 2: None, 4: 8}, done=set())
+    assert scene.covers_a_goal(1) and scene.goal_taken(4)
+    seq = _sequencer(ExactGEDScorer())
+    seq.reset(ground_truth=object())
+    seq.last_scene = scene
+    assert seq.rank(scene)[0] == 1
+    for _ in range(2):
+        seq.observe_carried(1, (0.42, 0.1), goal_taken=True)
+    assert seq.rank(scene) == [2]

@@ -38,12 +38,16 @@ LAST_RESORT_RADIUS_M = 0.03
 LAST_RESORT_SPILL_CELLS = 100  # 4 cm²; ``perceive`` splits off spills of SPILL_CELLS (12 cm²)
 # A target the placer set down off its goal because it found the goal taken
 # (``Action.info["goal_taken"]``) was judged by the placer's rule, which may see more than
-# ``PerceivedScene.goal_taken`` does (placed neighbours, a few cells of overlap). It waits as a
-# taken one until an object is picked up from within DECLINED_MARGIN_CELLS of that goal.
-# Without this, seq-20 episode 4 (oracle placer, no graph) moved the foam brick from buffer to
-# buffer 3 cm apart 8 times, and a spoon 26 times, while a ball grazed each goal (70 steps,
-# lower bound 21). A target buffered because its goal was out of reach from this grasp does not
-# wait: the next grasp may reach it.
+# ``PerceivedScene.goal_taken`` does (placed neighbours, a few cells of overlap). Once that has
+# happened DECLINE_AFTER times running, the target waits as a taken one until another object
+# is picked up from within DECLINED_MARGIN_CELLS of its goal. Without this, seq-20 episode 4
+# (oracle placer, no graph) moved the foam brick from buffer to buffer 3 cm apart 8 times, and a
+# spoon 26 times, while a ball grazed each goal (70 steps, lower bound 21). Waiting after the
+# first time cost the learned agent: its placer sets a target picked up from its last buffer
+# down at the goal after all (``LearnedPlacer._from_last_buffer``), which would have worked, and
+# other objects moved meanwhile blocked it (rot episode 23, 6 steps to 8). A target buffered
+# because its goal was out of reach from this grasp does not wait: the next grasp may reach it.
+DECLINE_AFTER = 2
 DECLINED_MARGIN_CELLS = 15  # 3 cm
 
 
@@ -126,7 +130,7 @@ class GraphSequencer(Sequencer):
         self._last_resort_tried: list[np.ndarray] = []
         self._set_down: SetDown | None = None
         self._own: dict[int, np.ndarray] = {}
-        self._declined: dict[int, np.ndarray] = {}
+        self._declined: dict[int, tuple[int, np.ndarray]] = {}
 
     def reset(self, ground_truth=None) -> None:
         self.segmenter.reset(ground_truth)
@@ -138,7 +142,8 @@ class GraphSequencer(Sequencer):
         self._last_resort_tried: list[np.ndarray] = []  # where _last_resort sent the grasper
         self._set_down: SetDown | None = None  # the object just set down, for the next perceive
         self._own: dict[int, np.ndarray] = {}  # goal id -> footprint of its object as the robot set it down
-        self._declined: dict[int, np.ndarray] = {}  # goal id -> its footprint grown (DECLINED_MARGIN_CELLS)
+        # goal id -> (times running its target was set down off it, taken; its footprint grown)
+        self._declined: dict[int, tuple[int, np.ndarray]] = {}
 
     def order(self, obs: Observation) -> list[int]:
         settled = frozenset(g for g, n in self._goal_visits.items() if n >= SETTLE_VISITS)
@@ -211,13 +216,21 @@ class GraphSequencer(Sequencer):
             self._set_down = SetDown(cell, (scene.current < 0) | (scene.current == i))
 
     def _note_declined(self, scene: PerceivedScene, i: int, goal_taken: bool) -> None:
-        """Goals an object was picked up near may be free now; the goal of a target the placer
-        set down off it, finding it taken, is taken."""
-        picked = scene.current == i
-        self._declined = {g: zone for g, zone in self._declined.items() if not (zone & picked).any()}
-        g = scene.match.get(i)
-        if g is not None and goal_taken and (goal := scene.goal == g).any():
-            self._declined[g] = ndimage.binary_dilation(goal, iterations=DECLINED_MARGIN_CELLS)
+        """Another target's goal that object ``i`` was picked up near may be free now; the goal
+        of a target the placer set down off it, finding it taken, is taken once more."""
+        picked, g = scene.current == i, scene.match.get(i)
+        self._declined = {h: v for h, v in self._declined.items() if h == g or not (v[1] & picked).any()}
+        if g is None:
+            return
+        if not goal_taken:
+            self._declined.pop(g, None)
+        elif (goal := scene.goal == g).any():
+            times = self._declined[g][0] if g in self._declined else 0
+            self._declined[g] = (times + 1, ndimage.binary_dilation(goal, iterations=DECLINED_MARGIN_CELLS))
+
+    def _waiting(self) -> set[int]:
+        """Goal ids whose target waits for them to clear (``DECLINE_AFTER``)."""
+        return {g for g, (times, _) in self._declined.items() if times >= DECLINE_AFTER}
 
     def image_mask(self, i: int) -> np.ndarray:
         """(H, W) bool: the camera pixels of object ``i`` of the last decision's order, an
@@ -255,7 +268,9 @@ class GraphSequencer(Sequencer):
                 self._goal_cache = (key, scene.goal_graph(self.cfg.workspace, self.cfg.graph))
             goal = self._goal_cache[1]
             score = self.scorer.similarity(without, goal)
-        taken = [scene.goal_taken(i) or scene.match.get(i) in self._declined for i in candidates]
+        waiting = self._waiting()
+        waits = [scene.match.get(i) in waiting for i in candidates]
+        taken = [w or scene.goal_taken(i) for w, i in zip(waits, candidates)]
         # A non-target in nobody's way (it lies on no goal and its removal opens no target a
         # straight path from the robot) waits until the targets are placed: the bin is for
         # good, and with fewer objects about the matcher may yet find it a goal (``perceive``).
@@ -274,17 +289,21 @@ class GraphSequencer(Sequencer):
             "candidates": candidates,
             "score": np.asarray(score).tolist(),
             "goal_taken": taken,
-            "declined": sorted(self._declined),
+            "declined": sorted(waiting),
         }
         # A target whose goal is covered can only go to a buffer: it comes after the others, in
         # score order, and only if it covers another goal itself (a swap cycle); one that blocks
         # nothing waits for its goal to clear, so no target is shuttled between buffers. A
         # waiting non-target comes after even those: ranked before a swap cycle, it was the one
         # object free to move, and went from buffer to buffer a few centimetres apart until the
-        # step budget ran out (rot-swap-sel, 8 of 24 failures).
+        # step budget ran out (rot-swap-sel, 8 of 24 failures). A target waiting for its goal
+        # to clear (``DECLINE_AFTER``) is no part of a swap cycle even if it covers a goal: with
+        # no spot off the goals, the oracle placer set a spoon from one spot on the soup can's
+        # goal to the next six times, while a non-target grazed the spoon's goal (seq-20
+        # episode 4).
         ranked = sorted(
             range(len(candidates)),
             key=lambda k: (later[k], taken[k], -score[k], candidates[k] not in accessible, k),
         )
-        keep = [k for k in ranked if not taken[k] or covering[candidates[k]]]
+        keep = [k for k in ranked if not taken[k] or (covering[candidates[k]] and not waits[k])]
         return [candidates[k] for k in (keep or ranked)]
