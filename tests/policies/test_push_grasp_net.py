@@ -260,6 +260,25 @@ def test_an_unreachable_grasp_is_remembered_even_over_an_object_too_low_to_stand
     assert not memory.failed
 
 
+def test_keep_clear_grasps_the_thick_part_of_a_target_unless_only_its_thin_part_is_clear():
+    color = np.full((256, 256, 3), 90, np.uint8)
+    height = np.zeros((256, 256), np.float32)
+    height[100:150, 120:136] = 0.035  # a handle, 10 cm along x
+    height[150:196, 126:130] = 0.008  # its shaft, 9 cm on
+    mask = height > 0.005
+    q = torch.full((2, TINY.rotations, 128, 128), -1.0)
+    q[1, 4, 60, 64] = 1.0  # the network prefers the handle, closing across it (along y)...
+    q[1, 4, 90, 64] = 2.0  # ...and most of all the shaft
+    policy = PushGraspPolicy(PushGraspNet(TINY))
+    plain = policy.decide(color, height, mask, q=q)
+    clear = policy.decide(color, height, mask, q=q, keep_clear=True)
+    assert plain.row == 90 and clear.row == 60 and clear.q == 1.0
+    tried = np.zeros((2, TINY.rotations, 128, 128), bool)
+    tried[1, :, 50:82] = True  # every grasp on the handle (or next to it) failed already
+    only_thin = policy.decide(color, height, mask, q=q, keep_clear=True, exclude=tried)
+    assert only_thin.primitive == "grasp" and only_thin.row == 90  # better than no grasp
+
+
 def test_keep_clear_keeps_the_hand_off_the_bin_wall_beyond_the_heightmap():
     # rot-sel episode 14: a spoon at the workspace's +y edge, the bin's near wall 3.4 cm past
     # it, where the heightmap cannot show it; grasps closing along y brought the hand onto it.

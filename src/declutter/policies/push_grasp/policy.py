@@ -37,6 +37,14 @@ CENTRE_SHIFT_MAX = 0.03  # m: a grasp is moved at most this far along its closin
 # 5.6-9.6 (8.1-9.6 where it jammed). The open hand is 8 cm.
 WIDE_TARGET = 0.079
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
+# With ``keep_clear``, a grasp where the target's top (within GRASP_TOP_RADIUS) is lower than
+# THIN_SHARE of its top over the whole mask (the TOP_PERCENTILE height, robust to depth noise)
+# is taken only if no other clear one is left: a screwdriver's shaft, a spoon's handle. In 40
+# rot episodes of the learned agent (test objects, seed 0), 24 of 42 missed grasps had their
+# true local top below 0.6 of the object's (screwdriver: 22 of its 26 misses, grasped 10 cm from
+# its centre of mass on the shaft), against 4 of 270 held grasps.
+THIN_SHARE = 0.7
+TOP_PERCENTILE = 95
 
 
 def _strip(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
@@ -200,13 +208,15 @@ class PushGraspPolicy:
         ``keep_clear``: of the ``CLEAR_CANDIDATES`` best actions, the first whose gripper meets
         no other standing object is taken (see ``_hits``): training rewards a held target and
         a changed scene, nothing else, so the network does not mind a hand that topples a
-        neighbour. ``centre``: a grasp is slid along its closing axis to the middle of the
-        target between the open fingers (``centred_grasp``). ``workspace``: the grid these maps
+        neighbour; and one on a thin part of the target only if no such grasp on a thick part
+        is left (``THIN_SHARE``). ``centre``: a grasp is slid along its closing axis to the
+        middle of the target between the open fingers (``centred_grasp``). ``workspace``: the grid these maps
         cover, if not the policy's own (the same size, moved to reach an object off it; the
         network is fully convolutional, so only the pixel-to-world geometry changes).
         """
         self._ws = self._grid(workspace)
         self._centre = self._ws.mask_xy(mask) if centre else None
+        self._object_top = float(np.percentile(height[mask], TOP_PERCENTILE)) if mask.any() else 0.0
         self._failed = failed or []
         q = self.q_maps(color, height, mask) if q is None else q
         push_ok, grasp_ok = action_masks(
@@ -236,15 +246,25 @@ class PushGraspPolicy:
         k = min(CLEAR_CANDIDATES, int(np.isfinite(flat).sum()))
         order = np.argpartition(-flat, k - 1)[:k] if k else np.array([], dtype=int)
         order = order[np.argsort(-flat[order], kind="stable")]
-        points = None
+        points, thin_fallback = None, None
         for index in order:
             head, rot, row, col = (int(v) for v in np.unravel_index(int(index), scores.shape))
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
             if points is None:
                 points = standing_points(height, self._ws, d.x, d.y, radius=0.35, exclude=mask)
                 points = np.concatenate([points, self.obstacles]) if len(self.obstacles) else points
-            if not self._repeats(d) and not self._hits(points, d) and not self._too_wide(d):
+            if self._repeats(d) or self._too_wide(d):
+                continue
+            thin = self._thin(d, height, mask)
+            if thin_fallback is not None and (thin or d.primitive == "push"):
+                continue  # only a clear grasp on a thick part beats the thin one now
+            if self._hits(points, d):
+                continue
+            if not thin:
                 return d
+            thin_fallback = d
+        if thin_fallback is not None:
+            return thin_fallback
         head, rot, row, col = (int(v) for v in best)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
 
@@ -270,6 +290,13 @@ class PushGraspPolicy:
             return False
         strip = _strip(self._centre, d.x, d.y, d.yaw)
         return strip.size > 0 and float(strip.max() - strip.min()) >= WIDE_TARGET
+
+    def _thin(self, d: Decision, height: np.ndarray, mask: np.ndarray) -> bool:
+        """Whether grasp ``d`` closes on a part of the target much lower than the rest of it
+        (``THIN_SHARE``): a thin shaft or handle, held far from the heavy part."""
+        if d.primitive != "grasp" or self._object_top <= 0.0:
+            return False
+        return self._target_top(height, mask, d.x, d.y) < THIN_SHARE * self._object_top
 
     @staticmethod
     def _hits(points: np.ndarray, d: Decision) -> bool:
