@@ -29,6 +29,14 @@ def test_a_small_unpaired_piece_touching_a_paired_object_is_a_fragment():
     labels[200:230, 200:230] = 2  # an unpaired object on its own: a non-target
     labels[60:68, 60:68] = 3  # a small unpaired object touching nothing
     assert fragments(labels, {0: 5, 1: None, 2: None, 3: None}) == {1}
+    # A shaft cut off its handle with a diagonal gap of two cells (rot episode 16) touches it;
+    # one 8 mm off does not.
+    labels[130:138, 102:108] = -1
+    labels[132:140, 112:116] = 1
+    assert fragments(labels, {0: 5, 1: None, 2: None, 3: None}) == {1}
+    labels[132:140, 112:116] = -1
+    labels[134:142, 114:118] = 1
+    assert fragments(labels, {0: 5, 1: None, 2: None, 3: None}) == set()
 
 
 def test_a_goal_is_unfilled_when_nothing_is_paired_with_it_or_covers_it():

@@ -23,6 +23,12 @@ DONE_IOU_NEAR = 0.35
 ROUND_ASPECT = 0.75
 DONE_INSIDE = 0.85  # share of an object's footprint inside a goal it shares with a neighbour
 FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object are part of it
+# ... touching: within this many grid cells of it, diagonals included (6 mm). The learned
+# segmenter cut a screwdriver's shaft off its handle with a 2.8-cell gap (diagonal), which the
+# earlier 2-cell cross missed; the shaft was taken for a non-target and grasped on its own, far
+# from the handle's weight, and missed (rot episode 16; 22 of 26 screwdriver misses in 40 rot
+# episodes were on the shaft).
+FRAGMENT_RING_CELLS = 3
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
@@ -446,7 +452,7 @@ def fragments(current: np.ndarray, match: dict[int, int | None]) -> set[int]:
         piece = current == i
         if g is not None or not 0 < piece.sum() < FRAGMENT_CELLS:
             continue
-        ring = ndimage.binary_dilation(piece, iterations=2) & ~piece
+        ring = ndimage.binary_dilation(piece, np.ones((3, 3), bool), iterations=FRAGMENT_RING_CELLS) & ~piece
         for j in np.unique(current[ring]):
             if j >= 0 and match.get(int(j)) is not None and (current == j).sum() > piece.sum():
                 out.add(i)
