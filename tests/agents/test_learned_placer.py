@@ -216,6 +216,30 @@ def test_the_placer_says_whether_it_buffered_a_target_because_its_goal_was_taken
     assert out_of_reach.info["to"] == "buffer" and not out_of_reach.info["goal_taken"]
 
 
+def test_a_target_picked_up_where_its_last_buffer_move_set_it_down_is_not_buffered_again(monkeypatch):
+    """Judged by the object's centre, not the grasp point: a screwdriver buffered 3 cm off and
+    grasped elsewhere along it was buffered again (rot episode 0)."""
+    from declutter.policies.place.policy import PlaceDecision
+
+    scene = _scene()
+    placer = _placer(scene)
+    img = np.zeros((480, 640, 3), np.uint8)
+    depth = np.full((480, 640), 1.0, np.float32)
+    obs = Observation(img, depth, img, depth, np.array([[615.0, 0, 320], [0, 615, 240], [0, 0, 1]]), np.eye(4), True)
+    asked = []
+
+    def decide(*a, **k):
+        asked.append(k["allow_buffer"])
+        return PlaceDecision("buffer", 0.45, 0.02, 0.3)  # set down where it was picked up
+
+    monkeypatch.setattr(placer.policy, "decide", decide)
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.02, 0.3))
+    assert placer.plan(obs).info["to"] == "buffer"
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.07, 0.3))  # 5 cm along it this time
+    placer.plan(obs)
+    assert asked == [True, False]
+
+
 def test_the_goal_view_tells_what_the_goal_image_does_not_see():
     from declutter.simulation.camera import CameraConfig, depth_to_points, look_at
     from declutter.simulation.heightmap import project_heightmap

@@ -24,6 +24,10 @@ from declutter.simulation.heightmap import project_heightmap
 from declutter.simulation.primitives import normalize_grasp_yaw, release_fingertip_z
 from declutter.simulation.robot import WRIST_YAW_WINDOW, Panda
 
+# A target picked up with its centre this near where the last buffer move set one down is
+# not buffered again (``LearnedPlacer._from_last_buffer``). Centres, not grasp points: a
+# screwdriver buffered 3 cm off and grasped again elsewhere along it, 4.6 cm from the first
+# grasp, was buffered again (rot episode 0).
 BUFFER_LOOP_RADIUS = 0.04  # m
 # What the grasp lifted: heightmap cells at least this much lower after it than before. An
 # instance with this share of its cells among them came up in the hand (the rest of an object
@@ -88,7 +92,7 @@ class LearnedPlacer(Placer):
         self._tries, self._put_back_tried = 0, False
         self._failed_turns: list[float] = []
         self._failed_buffers: list[tuple[float, float]] = []
-        self._last_buffer: tuple[float, float] | None = None
+        self._last_buffer: tuple[float, float] | None = None  # where it set the object's centre down
 
     def observe_grasp(self, obs: Observation, obj, action: Action) -> Action:
         """The view and grasp the next place starts from (called by the agent as it grasps),
@@ -175,11 +179,12 @@ class LearnedPlacer(Placer):
             )
         return self._goal[1:]
 
-    def _from_last_buffer(self, grasp: Action) -> bool:
-        """Whether this object was picked up where the last buffer move left one: buffering it
-        again would loop, so it goes to the best free pose near its goal instead."""
+    def _from_last_buffer(self, centre) -> bool:
+        """Whether this object (its ``centre``, world x, y) was picked up where the last buffer
+        move left one: buffering it again would loop, so it goes to the best free pose near
+        its goal instead."""
         b = self._last_buffer
-        return b is not None and (grasp.x - b[0]) ** 2 + (grasp.y - b[1]) ** 2 < BUFFER_LOOP_RADIUS**2
+        return b is not None and centre is not None and math.dist(centre, b) < BUFFER_LOOP_RADIUS
 
     def _table_after_lift(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         """(gone, seen): heightmap cells the grasp emptied, and the cells that can tell (one
@@ -293,7 +298,7 @@ class LearnedPlacer(Placer):
                 grasp_yaw,
                 now_height,
                 goal_region=self._region,
-                allow_buffer=not self._from_last_buffer(grasp),
+                allow_buffer=not self._from_last_buffer(anchor),
                 fingertip_z=release_fingertip_z(grasp.z),
                 anchor_xy=anchor,
                 turn_prior=self._turn_prior,
@@ -309,8 +314,8 @@ class LearnedPlacer(Placer):
             if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
                 self._failed_turns.append(d.turn)
         self.last = d.to_dict()
-        if d.to == "buffer":
-            self._last_buffer = (d.x, d.y)
+        if d.to == "buffer":  # the hand keeps the grasp's offset from the centre (the anchor)
+            self._last_buffer = (d.x, d.y) if anchor is None else (d.x - grasp.x + anchor[0], d.y - grasp.y + anchor[1])
         why = {} if self._matched else {"why": "unpaired while a goal is unfilled"}
         if d.to == "bin" and self._matched:  # a target with no free buffer
             return self._put_back(grasp, "no free buffer", goal_taken)
