@@ -39,11 +39,14 @@ WIDE_TARGET = 0.079
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 # With ``keep_clear``, a grasp where the target's top (within GRASP_TOP_RADIUS) is lower than
 # THIN_SHARE of its top over the whole mask (the TOP_PERCENTILE height, robust to depth noise)
-# is taken only if no other clear one is left: a screwdriver's shaft, a spoon's handle. In 40
-# rot episodes of the learned agent (test objects, seed 0), 24 of 42 missed grasps had their
-# true local top below 0.6 of the object's (screwdriver: 22 of its 26 misses, grasped 10 cm from
-# its centre of mass on the shaft), against 4 of 270 held grasps.
+# and lower than THIN_TOP is taken only if no other clear one is left: a screwdriver's shaft, a
+# spoon's handle. In 40 rot episodes of the learned agent (test objects, seed 0), 24 of 42
+# missed grasps had their true local top below 0.6 of the object's (screwdriver: 22 of its 26
+# misses, grasped 10 cm from its centre of mass on the shaft), against 4 of 270 held grasps.
+# Without THIN_TOP, dense eval-grasp fell from 91.0 to 83.3 % grasp success, the extra
+# attempts on Rubik's cubes (6, one scene 4) and spoons (4); a cube is nowhere this low.
 THIN_SHARE = 0.7
+THIN_TOP = 0.025  # m
 TOP_PERCENTILE = 95
 
 
@@ -292,11 +295,11 @@ class PushGraspPolicy:
         return strip.size > 0 and float(strip.max() - strip.min()) >= WIDE_TARGET
 
     def _thin(self, d: Decision, height: np.ndarray, mask: np.ndarray) -> bool:
-        """Whether grasp ``d`` closes on a part of the target much lower than the rest of it
-        (``THIN_SHARE``): a thin shaft or handle, held far from the heavy part."""
+        """Whether grasp ``d`` closes on a low part of the target, much lower than the rest of
+        it (``THIN_SHARE``, ``THIN_TOP``): a thin shaft or handle, held far from the heavy part."""
         if d.primitive != "grasp" or self._object_top <= 0.0:
             return False
-        return self._target_top(height, mask, d.x, d.y) < THIN_SHARE * self._object_top
+        return self._target_top(height, mask, d.x, d.y) < min(THIN_SHARE * self._object_top, THIN_TOP)
 
     @staticmethod
     def _hits(points: np.ndarray, d: Decision) -> bool:
