@@ -43,8 +43,10 @@ PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 # spoon's handle. In 40 rot episodes of the learned agent (test objects, seed 0), 24 of 42
 # missed grasps had their true local top below 0.6 of the object's (screwdriver: 22 of its 26
 # misses, grasped 10 cm from its centre of mass on the shaft), against 4 of 270 held grasps.
-# Without THIN_TOP, dense eval-grasp fell from 91.0 to 83.3 % grasp success, the extra
-# attempts on Rubik's cubes (6, one scene 4) and spoons (4); a cube is nowhere this low.
+# THIN_TOP keeps the rule to thin parts (the screwdriver's shaft tops out at 1.8 cm, the spoon's
+# handle at 1.2): an object tall everywhere, say a cube tilted on a neighbour, is grasped as the
+# network prefers. Dense eval-grasp gives the same 83.3 % with or without THIN_TOP, and with
+# 8d913bc's policy, on this session's machine (the 91.0 % of the table was another run).
 THIN_SHARE = 0.7
 THIN_TOP = 0.025  # m
 TOP_PERCENTILE = 95
