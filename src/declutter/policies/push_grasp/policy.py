@@ -221,7 +221,6 @@ class PushGraspPolicy:
         """
         self._ws = self._grid(workspace)
         self._centre = self._ws.mask_xy(mask) if centre else None
-        self._object_top = float(np.percentile(height[mask], TOP_PERCENTILE)) if mask.any() else 0.0
         self._failed = failed or []
         q = self.q_maps(color, height, mask) if q is None else q
         push_ok, grasp_ok = action_masks(
@@ -252,6 +251,7 @@ class PushGraspPolicy:
         order = np.argpartition(-flat, k - 1)[:k] if k else np.array([], dtype=int)
         order = order[np.argsort(-flat[order], kind="stable")]
         points, thin_fallback = None, None
+        top = float(np.percentile(height[mask], TOP_PERCENTILE)) if mask.any() else 0.0  # the target's, for _thin
         for index in order:
             head, rot, row, col = (int(v) for v in np.unravel_index(int(index), scores.shape))
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
@@ -260,7 +260,7 @@ class PushGraspPolicy:
                 points = np.concatenate([points, self.obstacles]) if len(self.obstacles) else points
             if self._repeats(d) or self._too_wide(d):
                 continue
-            thin = self._thin(d, height, mask)
+            thin = self._thin(d, height, mask, top)
             if thin_fallback is not None and (thin or d.primitive == "push"):
                 continue  # only a clear grasp on a thick part beats the thin one now
             if self._hits(points, d):
@@ -296,12 +296,13 @@ class PushGraspPolicy:
         strip = _strip(self._centre, d.x, d.y, d.yaw)
         return strip.size > 0 and float(strip.max() - strip.min()) >= WIDE_TARGET
 
-    def _thin(self, d: Decision, height: np.ndarray, mask: np.ndarray) -> bool:
-        """Whether grasp ``d`` closes on a low part of the target, much lower than the rest of
-        it (``THIN_SHARE``, ``THIN_TOP``): a thin shaft or handle, held far from the heavy part."""
-        if d.primitive != "grasp" or self._object_top <= 0.0:
+    def _thin(self, d: Decision, height: np.ndarray, mask: np.ndarray, object_top: float) -> bool:
+        """Whether grasp ``d`` closes on a low part of the target, much lower than its
+        ``object_top`` (``THIN_SHARE``, ``THIN_TOP``): a thin shaft or handle, held far from the
+        heavy part."""
+        if d.primitive != "grasp" or object_top <= 0.0:
             return False
-        return self._target_top(height, mask, d.x, d.y) < min(THIN_SHARE * self._object_top, THIN_TOP)
+        return self._target_top(height, mask, d.x, d.y) < min(THIN_SHARE * object_top, THIN_TOP)
 
     @staticmethod
     def _hits(points: np.ndarray, d: Decision) -> bool:
