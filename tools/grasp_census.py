@@ -1,8 +1,12 @@
-"""Log every grasp of learned-agent episodes, for failure analysis (JSON lines, one per episode).
+"""Log every grasp of learned-agent episodes, and every object a primitive tipped over, for
+failure analysis (JSON lines, one per episode).
 
 For each grasp: the robot's outcome, the body nearest the grasp point, the grasp's offset from
 that body's centre of mass along and across the closing axis, its tilt, and its true top near
-the grasp point against its top overall. The simulator's poses are read for the log only; the
+the grasp point against its top overall. For each tip (an object standing within
+``UPRIGHT_DEG`` before a primitive and tilted past ``TIPPED_DEG`` after it, not in the bin): the primitive,
+its outcome, the object, whether it was the object the primitive acted on (the one nearest a
+grasp or push point, or the one a place carried), and how far it lay from the action point. The simulator's poses are read for the log only; the
 agent sees what it always sees. Session 32 found with it that most screwdriver misses closed on
 the shaft, far from the handle's weight (``THIN_SHARE`` in ``policies/push_grasp/policy.py``).
 
@@ -21,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 LOCAL_TOP_RADIUS = 0.012  # m, as the grasper's own GRASP_TOP_RADIUS
+UPRIGHT_DEG, TIPPED_DEG = 30.0, 45.0
 
 
 def _episodes(spec: str) -> list[int]:
@@ -41,7 +46,7 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
 
     world = World()
     agent = make_agent("learned", None, None, None, None, None)
-    state: dict = {"grasps": []}
+    state: dict = {"grasps": [], "tips": [], "held": None}
     sample, execute = scene_module.SceneSampler.sample, episode_module.execute
 
     def traced_sample(self, seed, index):
@@ -49,13 +54,26 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
         return state["episode"]
 
     def traced_execute(prim, action):
-        if action.primitive != "grasp":
-            return execute(prim, action)
         ep = state["episode"]
         before = {b: (np.array(world.pose(b)[0]), world.tilt_deg(b), world.surface_points(b)) for b in ep.bodies}
         result = execute(prim, action)
         gap = {b: float(np.min(np.hypot(p[:, 0] - action.x, p[:, 1] - action.y))) for b, (_, _, p) in before.items()}
         body = min(gap, key=gap.get)
+        acted = state["held"] if action.primitive.startswith("place") else body
+        state["held"] = body if action.primitive == "grasp" else None
+        for b, (_, tilt, _) in before.items():
+            if tilt < UPRIGHT_DEG and world.tilt_deg(b) > TIPPED_DEG and not world.in_bin(b):
+                state["tips"].append(
+                    {
+                        "primitive": action.primitive,
+                        "reason": getattr(result, "reason", ""),
+                        "name": ep.model_of(b).name,
+                        "acted_on": b == acted,
+                        "gap_cm": round(100 * gap[b], 1),
+                    }
+                )
+        if action.primitive != "grasp":
+            return result
         com, tilt, points = before[body]
         u = np.array([math.cos(action.yaw), math.sin(action.yaw)])
         offset = np.array([action.x, action.y]) - com[:2]
@@ -80,10 +98,13 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "w") as f:
         for i in episodes:
-            state["grasps"] = []
+            state["grasps"], state["tips"], state["held"] = [], [], None
             rec = episode_module.run_episode(world, agent, get_setting(setting), resolve_objects(objects), seed, i)
             row = {"episode": i, "completed": rec["completed"], "steps": rec["planning_steps"]}
-            f.write(json.dumps({**row, "lower_bound": rec["lower_bound"], "grasps": state["grasps"]}) + "\n")
+            f.write(
+                json.dumps({**row, "lower_bound": rec["lower_bound"], "grasps": state["grasps"], "tips": state["tips"]})
+                + "\n"
+            )
             f.flush()
 
 
@@ -100,6 +121,14 @@ def summary(paths: list[Path]) -> None:
         print(f"{path}: {len(common)} episodes, {len(done)} completed, {ratio} x the lower bound")
         for name in sorted({n for n, _ in tally}):
             print(f"  {name}: " + ", ".join(f"{r} {c}" for (n, r), c in sorted(tally.items()) if n == name))
+        tips = collections.Counter(
+            (t["name"], t["primitive"], "itself" if t["acted_on"] else "beside")
+            for e in common
+            for t in rows[e].get("tips", [])
+        )
+        print(f"  tipped over: {sum(tips.values())}")
+        for (name, prim, whose), c in sorted(tips.items()):
+            print(f"    {name} by {prim} ({whose}): {c}")
 
 
 def main() -> None:

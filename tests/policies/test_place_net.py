@@ -299,3 +299,30 @@ def test_a_buffer_keeps_out_of_the_goal_images_blind_spots_while_there_is_room()
     assert (blind.to, blind.x, blind.y) == (first.to, first.x, first.y)
     with pytest.raises(ValueError, match="goal_unseen"):
         policy.decide_buffer(view, grasp, 0.0, now, goal_h, goal_unseen=np.ones((10, 10), bool))
+
+
+def test_a_buffer_keeps_the_open_fingers_off_what_stands_beside_it():
+    # rot-clutter-sel episode 1 (session 33): a screwdriver buffered 3 cm from a standing soup
+    # can knocked it over as the fingers opened; the free-table check saw the object's footprint.
+    from declutter.policies.push_grasp.inputs import standing_points
+    from declutter.simulation.gripper import gripper_hits
+
+    color, height, mask, goal_h = _block_scene()
+    policy = PlacePolicy(_tiny_net())
+    view, grasp, now = TargetView(color, height, mask), (0.5 - 0.256 + 0.14, -0.256 + 0.16), np.where(mask, 0.0, height)
+    tip = 0.01
+    first = policy.decide_buffer(view, grasp, 0.0, now, goal_h)
+    ws = policy.workspace
+    # A 10 cm post just past where the open fingers (closing axis at yaw 0: along x) would reach.
+    r, c = ws.to_pixel(first.x + 0.045, first.y)
+    tall = now.copy()
+    tall[r : r + 5, c - 2 : c + 3] = 0.10
+    points = standing_points(tall, ws, first.x, first.y)
+    assert gripper_hits(points, (first.x, first.y), first.yaw, 0.0, 0.0, tip)  # the old choice hits it
+    d = policy.decide_buffer(view, grasp, 0.0, tall, goal_h, fingertip_z=tip)
+    assert d.to == "buffer" and d.yaw == first.yaw
+    points = standing_points(tall, ws, d.x, d.y)
+    assert not gripper_hits(points, (d.x, d.y), d.yaw, 0.0, 0.0, tip + d.lift)
+    # Without a release height there is no check: the nearest free spot, as before.
+    same = policy.decide_buffer(view, grasp, 0.0, tall, goal_h)
+    assert (same.x, same.y) == (first.x, first.y)

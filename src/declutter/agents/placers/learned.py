@@ -142,6 +142,7 @@ class LearnedPlacer(Placer):
             self._failed_buffers,
             view_grid=grid,
             goal_unseen=goal_unseen,
+            fingertip_z=release_fingertip_z(grasp.z),
         )
         self.last = d.to_dict()
         if d.to == "bin":
@@ -285,7 +286,15 @@ class LearnedPlacer(Placer):
         goal_taken = False
         if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
             d = self.policy.decide_buffer(
-                view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid, goal_unseen=goal_unseen
+                view,
+                (grasp.x, grasp.y),
+                grasp_yaw,
+                now_height,
+                goal_height,
+                anchor,
+                avoid,
+                goal_unseen=goal_unseen,
+                fingertip_z=release_fingertip_z(grasp.z),
             )
         else:
             d = self.policy.decide(
@@ -309,7 +318,15 @@ class LearnedPlacer(Placer):
             goal_taken = d.to != "goal"
             if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
                 d = self.policy.decide_buffer(
-                    view, (grasp.x, grasp.y), grasp_yaw, now_height, goal_height, anchor, avoid, goal_unseen=goal_unseen
+                    view,
+                    (grasp.x, grasp.y),
+                    grasp_yaw,
+                    now_height,
+                    goal_height,
+                    anchor,
+                    avoid,
+                    goal_unseen=goal_unseen,
+                    fingertip_z=release_fingertip_z(grasp.z),
                 )
             if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
                 self._failed_turns.append(d.turn)

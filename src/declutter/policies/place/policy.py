@@ -41,6 +41,7 @@ NEAR_CELLS = 2  # network cells around the best match that the gripper clearance
 BUFFER_MARGIN = 2  # cells kept free around a buffer placement
 GOAL_MARGIN = 4  # cells (1.6 cm) a buffer placement keeps off every goal footprint
 AVOID_BUFFER_M = 0.05  # a buffer place the arm could not reach rules out the table this near it
+BUFFER_CLEARANCE_TRIES = 300  # free buffer cells, nearest first, that the gripper clearance check tries
 AVOID_TURN = math.radians(15)  # a failed turn rules out the turns this near it
 TURN_WINDOW = math.radians(45)  # turns further than this from the matcher's estimate are ruled out
 
@@ -255,6 +256,8 @@ class PlacePolicy:
                 none,
                 avoid_buffers,
                 self._hidden(goal_unseen),
+                now_height,
+                fingertip_z,
             )
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
 
@@ -351,6 +354,7 @@ class PlacePolicy:
         avoid: tuple | list = (),
         view_grid: WorkspaceConfig | None = None,
         goal_unseen: np.ndarray | None = None,
+        fingertip_z: float | None = None,
     ):
         """A buffer place for the object seen in ``view`` (colour, height, mask at grasp time),
         at least ``AVOID_BUFFER_M`` from each (x, y) in ``avoid`` (buffer places the arm could
@@ -362,7 +366,8 @@ class PlacePolicy:
         goal objects from the camera. A buffer there is kept for when no other cell is free:
         once the goal objects stand, the object waiting there is hidden, and nothing is left
         to do with its goal unfilled (rot-swap episode 52: a padlock buffered 8 cm behind
-        the soup can's goal vanished when the can was set on it)."""
+        the soup can's goal vanished when the can was set on it). ``fingertip_z`` turns on the
+        gripper clearance check (:meth:`_clear_buffer`)."""
         grasp_xy = np.asarray(grasp_xy, dtype=float)
         anchor = grasp_xy if anchor_xy is None else np.asarray(anchor_xy, dtype=float)
         row, col = self.cell(*anchor, grid=view_grid)
@@ -380,6 +385,8 @@ class PlacePolicy:
             math.nan,
             avoid,
             self._hidden(goal_unseen),
+            now_height,
+            fingertip_z,
         )
 
     def _hidden(self, unseen: np.ndarray | None) -> torch.Tensor | None:
@@ -395,11 +402,25 @@ class PlacePolicy:
         return torch.from_numpy(pooled(mask, self.cfg.input_stride).astype(np.float32))
 
     def _buffer(
-        self, footprint, now, goal_occupied, grasp_xy, anchor, grasp_yaw, score, none, avoid=(), hidden=None
+        self,
+        footprint,
+        now,
+        goal_occupied,
+        grasp_xy,
+        anchor,
+        grasp_yaw,
+        score,
+        none,
+        avoid=(),
+        hidden=None,
+        now_height=None,
+        fingertip_z=None,
     ) -> PlaceDecision:
         """Unturned, on free table that is no object's goal, nearest to where it lies (the
         footprint is centred on ``anchor``; the grasp point keeps its offset from it); where
-        some such cell has no ``hidden`` cell under the footprint, one of those."""
+        some such cell has no ``hidden`` cell under the footprint, one of those; with
+        ``fingertip_z``, the nearest where the open gripper clears what stands in ``now_height``
+        (see :meth:`_clear_buffer`)."""
         cfg = self.cfg
         goal = torch.from_numpy(goal_occupied.astype(np.float32))
         blocked = torch.maximum(grown(now.float(), BUFFER_MARGIN), grown(goal, GOAL_MARGIN))
@@ -411,18 +432,38 @@ class PlacePolicy:
         inside = correlate(torch.ones(1, cfg.grid, cfg.grid), footprint[:1, None])[0].numpy()
         free = (hits < 0.5) & (inside > total - 0.5)
         cells = np.argwhere(free)
-        if len(avoid):  # where the grasp point would go from each free cell, against each failed one
-            step = self.workspace.pixel_size * cfg.input_stride
-            hand = self.workspace.bounds[:, 0] + (cells + 0.5) * step + grasp_xy - anchor
-            for ax, ay in avoid:
-                keep = np.hypot(hand[:, 0] - ax, hand[:, 1] - ay) >= AVOID_BUFFER_M
-                cells, hand = cells[keep], hand[keep]
+        step = self.workspace.pixel_size * cfg.input_stride
+        hands = self.workspace.bounds[:, 0] + (cells + 0.5) * step + grasp_xy - anchor  # the grasp point's
+        for ax, ay in avoid:  # buffer places that failed rule out the table near them
+            keep = np.hypot(hands[:, 0] - ax, hands[:, 1] - ay) >= AVOID_BUFFER_M
+            cells, hands = cells[keep], hands[keep]
         if hidden is not None and hidden.any() and len(cells):
             blind = correlate(hidden[None], footprint[:1, None])[0].numpy()[cells[:, 0], cells[:, 1]] >= 0.5
-            cells = cells[~blind] if not blind.all() else cells
+            cells, hands = (cells[~blind], hands[~blind]) if not blind.all() else (cells, hands)
         if not len(cells):
             return PlaceDecision("bin", score=score, none_logit=none)
         r0, c0 = self.cell(*anchor)
-        i, j = cells[int(np.argmin((cells[:, 0] - r0) ** 2 + (cells[:, 1] - c0) ** 2))]
-        x, y = np.asarray(cell_to_world(int(i), int(j), self.workspace, cfg.input_stride)) + grasp_xy - anchor
-        return PlaceDecision("buffer", float(x), float(y), grasp_yaw, 0.0, score, none)
+        hands = hands[np.argsort((cells[:, 0] - r0) ** 2 + (cells[:, 1] - c0) ** 2, kind="stable")]
+        k, lift = self._clear_buffer(hands, grasp_yaw, now_height, fingertip_z)
+        x, y = hands[k]
+        return PlaceDecision("buffer", float(x), float(y), grasp_yaw, 0.0, score, none, lift=lift)
+
+    def _clear_buffer(self, hands: np.ndarray, yaw: float, now_height, fingertip_z) -> tuple[int, float]:
+        """(index into ``hands``, lift): the nearest of the first ``BUFFER_CLEARANCE_TRIES`` hand
+        positions (nearest first) whose open gripper, lowered to ``fingertip_z``, touches nothing
+        standing now, as :meth:`_near_best` checks a goal place; failing that, the same a little
+        higher up; failing that, or with no height given, the nearest. The free-table check sees
+        the object's own footprint only, and the fingers open past it: a screwdriver buffered
+        3 cm from a soup can standing on its goal knocked the can over as the fingers opened, and
+        the can, lying, rolled and went to the bin (rot-clutter-sel episode 1, session 33)."""
+        if fingertip_z is None or now_height is None:
+            return 0, 0.0
+        tries = hands[:BUFFER_CLEARANCE_TRIES]
+        centre = tries.mean(axis=0)
+        reach = float(np.hypot(*(tries - centre).T).max()) + 0.15
+        points = standing_points(now_height, self.workspace, *centre, radius=reach)
+        for lift in RELEASE_LIFTS:
+            for k, hand in enumerate(tries):
+                if not gripper_hits(points, hand, yaw, 0.0, 0.0, fingertip_z + lift):
+                    return k, lift
+        return 0, 0.0
