@@ -206,3 +206,19 @@ def test_the_spill_of_an_object_just_set_down_on_free_table_stays_part_of_it():
     grown = current.copy()
     grown[100:120, 160:190] = 1  # a neighbour knocked against it and merged
     assert split_spills(grown, goal, {1: 4}, done={1}, own=own)[2] == {2: 4}
+
+
+def test_a_placed_holders_room_is_what_it_leaves_uncovered_of_its_goal():
+    """rot episode 35: a standing can, seen from the camera, covers more cells than its share of
+    the goal it merged with a screwdriver; set on the goal it leaves the screwdriver's part bare."""
+    from declutter.graphs.perceived import unfilled_goals
+
+    goal = np.full((256, 256), -1, np.int32)
+    goal[10:40, 10:50] = 0  # 1 200 cells: the can's part (10:40, 10:30) and the screwdriver's
+    current = np.full((256, 256), -1, np.int32)
+    current[5:40, 0:30] = 5  # the can, 1 050 cells, 600 of them on the goal: the area rule leaves 150
+    current[200:205, 100:220] = 6  # the screwdriver, 600 cells, unpaired
+    assert unfilled_goals(current, goal, {5: 0, 6: None}) == [0]  # 600 bare cells
+    current[current == 5] = -1
+    current[100:135, 100:130] = 5  # the same can elsewhere: not placed, the area rule alone
+    assert unfilled_goals(current, goal, {5: 0, 6: None}) == []

@@ -54,6 +54,12 @@ FRAGMENT_RING_PX = 3  # camera pixels around a piece where its neighbours are lo
 # had at most 454 cells of room (a soup can seen from two places); merged ones, 614-1 261.
 MERGED_ROOM_CELLS = 500  # 20 cm²
 MERGED_ROOM_FIT = 0.6
+# Once the objects paired with a goal instance lie on it (this share of their cells), its room is
+# what they leave uncovered, not its area less theirs: a standing soup can seen from the camera
+# covers more heightmap cells than its share of a merged goal (990 against a 1 369-cell goal that
+# held the can and a screwdriver). The area rule left 379 cells of room, the can covered 600
+# cells less than that goal, and the screwdriver, unpaired, went to the bin (rot episode 35).
+PLACED_HOLDER_SHARE = 0.5
 SPILL_CELLS = FRAGMENT_CELLS  # a placed instance spilling this far beyond its goal holds a neighbour
 SPILL_MARGIN = 3  # cells around a goal footprint that still count as on it
 # A spill of a goal's placed object is split off at most until one of them was picked up: one
@@ -358,7 +364,7 @@ def unfilled_goals(
     """Goal instances paired with no current object and not mostly covered by paired objects
     or their ``pieces`` (a piece the segmenter split off a goal object is covered by that
     object once it is placed), and paired ones with room left for an unpaired object (see
-    ``MERGED_ROOM_CELLS``). An unpaired object covering a goal nothing pairs with may be that
+    ``MERGED_ROOM_CELLS``, ``PLACED_HOLDER_SHARE``). An unpaired object covering a goal nothing pairs with may be that
     goal's object, unrecognised: a soup can knocked over onto its own goal covered it, no goal
     was unfilled, and the can went to the bin (rot episode 63)."""
     area = np.bincount(current[current >= 0].ravel(), minlength=max(match, default=-1) + 1)
@@ -378,6 +384,9 @@ def unfilled_goals(
                 out.append(int(g))
             continue
         room = int(cells.sum()) - held[int(g)]
+        holders = np.isin(current, [i for i, h in match.items() if h == g])
+        if (holders & cells).sum() >= PLACED_HOLDER_SHARE * held[int(g)]:  # they lie on it
+            room = max(room, int((cells & ~holders).sum()))
         if room >= MERGED_ROOM_CELLS and any(room >= MERGED_ROOM_FIT * a for a in left):
             out.append(int(g))
     return out
