@@ -254,3 +254,22 @@ def test_a_waiting_target_on_another_goal_is_no_swap_cycle():
     for _ in range(2):
         seq.observe_carried(1, (0.42, 0.1), goal_taken=True)
     assert seq.rank(scene) == [2]
+
+
+def test_an_object_where_the_goal_image_sees_nothing_goes_first():
+    # rot episode 95: a soup can set on its goal hid a padlock behind it from the camera.
+    current = _map((0.6, 0.2, 0.02, 1), (0.4, -0.2, 0.02, 2))
+    goal = _map((0.6, 0.0, 0.02, 1), (0.5, 0.1, 0.02, 2))
+    scene = PerceivedScene(current, goal, {1: 1, 2: 2}, done=set())
+    order = _sequencer(ExactGEDScorer()).rank(scene)
+    first = order[0]
+    other = 2 if first == 1 else 1
+    unseen = current == other  # the other one lies in the goal image's blind spot
+    hidden = PerceivedScene(current, goal, {1: 1, 2: 2}, done=set(), goal_unseen=unseen)
+    assert hidden.hidden_at_goal(other) and not hidden.hidden_at_goal(first)
+    assert _sequencer(ExactGEDScorer()).rank(hidden) == [other, first]
+    # A non-target in nobody's way waits for the targets, unless it lies in the blind spot.
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set())
+    assert _sequencer(ExactGEDScorer()).rank(scene) == [1, 2]
+    blind = PerceivedScene(current, goal, {1: 1, 2: None}, done=set(), goal_unseen=current == 2)
+    assert _sequencer(ExactGEDScorer()).rank(blind) == [2, 1]

@@ -12,7 +12,7 @@ from declutter.graphs.scene_graph import GraphConfig, Instances, SceneGraph, Sce
 from declutter.perception.base import Matcher, Segmenter
 from declutter.perception.matching.crops import top_down
 from declutter.perception.matching.tracking import cells_to, nearest_instance
-from declutter.simulation.heightmap import WorkspaceConfig, project_label_map
+from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, project_label_map
 
 DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed,
 DONE_RADIUS = 0.03  # m: and so is one whose footprint centre is this near its goal's, if it is round or
@@ -60,6 +60,11 @@ MERGED_ROOM_FIT = 0.6
 # held the can and a screwdriver). The area rule left 379 cells of room, the can covered 600
 # cells less than that goal, and the screwdriver, unpaired, went to the bin (rot episode 35).
 PLACED_HOLDER_SHARE = 0.5
+# An object lying this much where the goal image sees nothing (behind a goal object from the
+# camera) is moved before the rest: set on its goal beside it, a soup can hid a padlock from the
+# camera, the padlock's goal stayed unfilled with nothing in view to move, and the episode ended
+# (rot episode 95, session 33).
+HIDDEN_SHARE = 0.5
 SPILL_CELLS = FRAGMENT_CELLS  # a placed instance spilling this far beyond its goal holds a neighbour
 SPILL_MARGIN = 3  # cells around a goal footprint that still count as on it
 # A spill of a goal's placed object is split off at most until one of them was picked up: one
@@ -124,6 +129,16 @@ class PerceivedScene:
     spilled_from: dict[int, int] = field(default_factory=dict)  # spill instance -> goal id of the placed one
     unfilled: list[int] = field(default_factory=list)  # goal instances nothing pairs with or covers
     endgame: bool = False  # every paired object is placed (left-overs were offered the unfilled goals)
+    goal_unseen: np.ndarray | None = None  # heightmap cells the goal image does not see (behind goal objects)
+
+    def hidden_at_goal(self, i: int) -> bool:
+        """Whether instance ``i`` lies mostly where the goal image sees nothing
+        (``HIDDEN_SHARE``): once the goal objects stand, the camera will not see it either."""
+        if self.goal_unseen is None:
+            return False
+        mine = self.current == i
+        n = int(mine.sum())
+        return n > 0 and int((mine & self.goal_unseen).sum()) >= HIDDEN_SHARE * n
 
     def may_be_target(self, i: int) -> bool:
         """Whether unpaired instance ``i`` may still be the object of a goal nothing fills: moved
@@ -198,12 +213,18 @@ def perceive(
     goal_seg = segmenter.segment_goal(obs)
     key = (hash(goal_seg.tobytes()), hash(obs.goal_depth.tobytes()))
     if cache is not None and cache.get("key") == key:
-        goal = cache["goal"]
+        goal, goal_unseen = cache["goal"], cache["goal_unseen"]
     else:
         goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
+        goal_unseen = None
+        if obs.goal_rgb is not None:
+            _, seen = project_heightmap(
+                obs.goal_rgb, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws, unseen_height=np.nan
+            )
+            goal_unseen = np.isnan(seen)
         if cache is not None:
             cache.clear()
-            cache.update(key=key, goal=goal)
+            cache.update(key=key, goal=goal, goal_unseen=goal_unseen)
     view = top_down(obs.rgb, obs.depth, seg, obs.intrinsics, obs.extrinsics, ws)
     if segmenter.may_merge_objects:
         goal_seg, goal = _goal_without_fragments(goal_seg, goal, view.labels, cache)
@@ -233,7 +254,7 @@ def perceive(
             unfilled = unfilled_goals(current, goal, match, pieces)
     matcher.observe_pairing(current, match)
     return PerceivedScene(
-        current, goal, match, done, seg, view.colour, view.height, pieces, spilled_from, unfilled, endgame
+        current, goal, match, done, seg, view.colour, view.height, pieces, spilled_from, unfilled, endgame, goal_unseen
     )
 
 

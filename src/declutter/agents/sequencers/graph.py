@@ -279,9 +279,13 @@ class GraphSequencer(Sequencer):
         # moved early it can only go to a buffer, and it was moved from buffer to buffer.
         targets = {i for i in candidates if scene.match.get(i) is not None}
         covering = {i: scene.covers_a_goal(i) for i in candidates}
+        # One lying where the goal image sees nothing goes first, and never waits: once the goal
+        # objects stand, the camera will not see it (``HIDDEN_SHARE``).
+        hidden = [scene.hidden_at_goal(i) for i in candidates]
         later = [
             scene.match.get(i) is None
             and not covering[i]
+            and not hidden[k]
             and (scene.may_be_target(i) or not (robot_neighbours(without[k]) & targets) - reach)
             for k, i in enumerate(candidates)
         ]
@@ -289,6 +293,7 @@ class GraphSequencer(Sequencer):
             "candidates": candidates,
             "score": np.asarray(score).tolist(),
             "goal_taken": taken,
+            "hidden_at_goal": hidden,
             "declined": sorted(waiting),
         }
         # A target whose goal is covered can only go to a buffer: it comes after the others, in
@@ -303,7 +308,7 @@ class GraphSequencer(Sequencer):
         # episode 4).
         ranked = sorted(
             range(len(candidates)),
-            key=lambda k: (later[k], taken[k], -score[k], candidates[k] not in accessible, k),
+            key=lambda k: (later[k], taken[k], not hidden[k], -score[k], candidates[k] not in accessible, k),
         )
         keep = [k for k in ranked if not taken[k] or (covering[candidates[k]] and not waits[k])]
         return [candidates[k] for k in (keep or ranked)]
