@@ -261,3 +261,17 @@ def test_the_goal_view_tells_what_the_goal_image_does_not_see():
     placer.buffers_in_view = False
     placer.reset()
     assert placer._goal_view(obs)[2] is None
+
+
+def test_a_mostly_hidden_piece_paired_with_the_held_objects_goal_is_judged_on_what_shows():
+    # rot-swap episode 84: a spoon's bowl, cut off the grasped handle, showed a fifth of itself
+    # past the hand, all emptied; both pieces were paired with the spoon's goal.
+    scene = _scene()
+    scene.match[1] = 7  # the grasped instance 1 and instance 2 share goal 7: pieces of one object
+    masks = SequencerInstanceMasks(SimpleNamespace(last_scene=scene, uses_ground_truth=False))
+    gone = (scene.current == 1) | (scene.current == 2) | (scene.current == 4)
+    seen = np.ones((N, N), bool)
+    seen[100:110, 100:132] = False  # four fifths of 2 under the hand
+    assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == [2, 4]
+    scene.match[1] = None  # not a piece of it: too little left to tell, as before
+    assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == [4]

@@ -22,8 +22,11 @@ MOVED_GRID_INSET = 0.12
 MOVED_GRID_STEP = 0.02  # m: ... and moves in whole steps, so one object keeps one grid
 STRAY_BASE = 10_000  # a graph sequencer names stray k (``Segmenter.last_strays``) STRAY_BASE + k
 # An instance mostly hidden after a grasp is judged lifted on what shows, if at least this much
-# shows and this share of it was emptied.
+# shows and this share of it was emptied. One paired with the grasped one's goal (a piece the
+# segmenter cut off it) needs only this share of its cells to show: the bowl of a spoon cut off
+# its handle, 166 cells, showed 40 past the hand, all emptied (rot-swap episode 84, session 33).
 HIDDEN_JUDGE_CELLS = 100  # 4 cm²
+HIDDEN_JUDGE_PIECE_SHARE = 0.2
 HIDDEN_GONE_SHARE = 0.8
 # m: a piece that came up with the hand comes this near the grasp point (the hand's half-length).
 # The arm reaching for a tennis ball hid two thirds of the foam brick placed 34 cm away; half of
@@ -189,6 +192,13 @@ class SequencerInstanceMasks(MaskSource):
             rows, cols = np.indices(scene.current.shape)
             x, y = self.sequencer.cfg.workspace.to_world(rows, cols)
             reach = np.hypot(x - grasp_xy[0], y - grasp_xy[1]) <= LIFT_REACH_M
+        goal = scene.match.get(obj)
+
+        def judge(i, cells) -> float:
+            """Cells that must show for a mostly hidden instance to be judged on what shows."""
+            piece = goal is not None and scene.match.get(int(i)) == goal
+            return min(HIDDEN_JUDGE_CELLS, HIDDEN_JUDGE_PIECE_SHARE * cells.sum()) if piece else HIDDEN_JUDGE_CELLS
+
         out = []
         for i in np.unique(scene.current):
             cells = scene.current == i
@@ -201,7 +211,7 @@ class SequencerInstanceMasks(MaskSource):
             if visible >= share * share * cells.sum():
                 if emptied >= share * visible:
                     out.append(int(i))
-            elif visible >= HIDDEN_JUDGE_CELLS and emptied >= HIDDEN_GONE_SHARE * visible:
+            elif visible >= judge(i, cells) and emptied >= HIDDEN_GONE_SHARE * visible:
                 # Mostly hidden by the hand and what it holds, but what shows is all gone: the
                 # screwdriver's shaft, cut off the handle that was grasped, showed 173 of its 781
                 # cells, every one emptied, and the screwdriver went to the bin (rot episode 9).

@@ -45,6 +45,7 @@ LEFT_GROW_CELLS = 2  # the rim of what stayed goes with it
 # standing, the rim of a spoon set 2 cm off its goal covered 53 of its goal's cells, the goal
 # was taken, and the spoon went to a buffer instead of back onto it (rot episode 79, twice).
 HELD_RIM_CELLS = 3
+SAME_GOAL_SHARE = 0.5  # a lifted instance whose goal footprint is this much the held one's is a piece of it
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
 
 
@@ -229,8 +230,19 @@ class LearnedPlacer(Placer):
             self._lifted_cells = np.any([self.masks.view(obs, j, ws).mask for j in lifted], axis=0)
         return lifted
 
+    def _same_goal(self, obs: Observation, j) -> bool:
+        """Whether instance ``j`` is paired with the goal the held object is paired with: lifted
+        with it, it is a piece of it the segmenter cut off. A spoon cut in two was placed by the
+        piece it was grasped by, and the rest of it reached over the bin wall and fell in
+        (rot-swap episode 84, session 33)."""
+        region = self.masks.goal_region(obs, j, self.policy.workspace)
+        if region is None or self._region is None:
+            return False
+        return bool((region & self._region).sum() >= SAME_GOAL_SHARE * max(int(region.sum()), 1))
+
     def _drop_left_behind(self, obs: Observation) -> None:
-        """For a paired object, the part of its instance that stayed on the table is another
+        """For a paired object, instances paired with its goal that came up with it are pieces of
+        it, and join its template (``_same_goal``). The part of its instance that stayed on the table is another
         object the segmentation merged with it: the template and its centre are the part that
         came up, and it goes to a buffer, to be paired on its own at the next look. A soup can
         merged with the Rubik's cube beside it was matched as the pair, centred 4 cm off the
@@ -241,7 +253,13 @@ class LearnedPlacer(Placer):
         self._lift_checked = True
         view, grasp = self._grasp
         gone, seen = self._table_after_lift(obs)
-        self._note_lifted(obs, gone, seen)
+        lifted = self._note_lifted(obs, gone, seen)
+        pieces = [j for j in lifted if self._same_goal(obs, j)]
+        if pieces:
+            ws = self.policy.workspace
+            mask = view.mask | np.any([self.masks.view(obs, j, ws).mask for j in pieces], axis=0)
+            view = TargetView(view.color, view.height, mask)
+            self._grasp = (view, grasp)
         stayed = view.mask & seen & ~gone & (view.height > OCCUPIED_HEIGHT)
         total = int(view.mask.sum())
         if stayed.sum() < max(LEFT_MIN_CELLS, LEFT_MIN_SHARE * total) or (view.mask & gone).sum() < LEFT_MIN_CELLS:
