@@ -302,8 +302,9 @@ class LearnedPlacer(Placer):
         # ``PlacePolicy.decide`` buffers (or, with no free buffer, bins) a matched object only
         # when its goal is taken; the sequencer hears it (``Action.info["goal_taken"]``).
         goal_taken = False
-        if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
-            d = self.policy.decide_buffer(
+
+        def buffer():  # the place off every goal, as the unpaired object and the last try take it
+            return self.policy.decide_buffer(
                 view,
                 (grasp.x, grasp.y),
                 grasp_yaw,
@@ -314,6 +315,9 @@ class LearnedPlacer(Placer):
                 goal_unseen=goal_unseen,
                 fingertip_z=release_fingertip_z(grasp.z),
             )
+
+        if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
+            d = buffer()
         else:
             d = self.policy.decide(
                 goal_color,
@@ -335,17 +339,7 @@ class LearnedPlacer(Placer):
             )
             goal_taken = d.to != "goal"
             if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
-                d = self.policy.decide_buffer(
-                    view,
-                    (grasp.x, grasp.y),
-                    grasp_yaw,
-                    now_height,
-                    goal_height,
-                    anchor,
-                    avoid,
-                    goal_unseen=goal_unseen,
-                    fingertip_z=release_fingertip_z(grasp.z),
-                )
+                d = buffer()
             if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
                 self._failed_turns.append(d.turn)
         self.last = d.to_dict()
