@@ -12,7 +12,7 @@ from declutter.graphs.scene_graph import GraphConfig, Instances, SceneGraph, Sce
 from declutter.perception.base import Matcher, Segmenter
 from declutter.perception.matching.crops import top_down
 from declutter.perception.matching.tracking import cells_to, nearest_instance
-from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, project_label_map
+from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap
 
 DONE_IOU = 0.6  # a matched object whose footprint overlaps its goal footprint this much is placed,
 DONE_RADIUS = 0.03  # m: and so is one whose footprint centre is this near its goal's, if it is round or
@@ -215,13 +215,11 @@ def perceive(
     if cache is not None and cache.get("key") == key:
         goal, goal_unseen = cache["goal"], cache["goal_unseen"]
     else:
-        goal = project_label_map(goal_seg, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws)
-        goal_unseen = None
-        if obs.goal_rgb is not None:
-            _, seen = project_heightmap(
-                obs.goal_rgb, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws, unseen_height=np.nan
-            )
-            goal_unseen = np.isnan(seen)
+        # One projection gives the label map (as ``project_label_map`` would) and the cells unseen.
+        _, seen, goal = project_heightmap(
+            obs.goal_rgb, obs.goal_depth, obs.intrinsics, obs.extrinsics, ws, labels=goal_seg, unseen_height=np.nan
+        )
+        goal_unseen = np.isnan(seen)
         if cache is not None:
             cache.clear()
             cache.update(key=key, goal=goal, goal_unseen=goal_unseen)
