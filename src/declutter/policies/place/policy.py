@@ -411,10 +411,10 @@ class PlacePolicy:
         grasp_yaw,
         score,
         none,
-        avoid=(),
-        hidden=None,
-        now_height=None,
-        fingertip_z=None,
+        avoid,
+        hidden,
+        now_height: np.ndarray,
+        fingertip_z: float | None,
     ) -> PlaceDecision:
         """Unturned, on free table that is no object's goal, nearest to where it lies (the
         footprint is centred on ``anchor``; the grasp point keeps its offset from it); where
@@ -448,7 +448,9 @@ class PlacePolicy:
         x, y = hands[k]
         return PlaceDecision("buffer", float(x), float(y), grasp_yaw, 0.0, score, none, lift=lift)
 
-    def _clear_buffer(self, hands: np.ndarray, yaw: float, now_height, fingertip_z) -> tuple[int, float]:
+    def _clear_buffer(
+        self, hands: np.ndarray, yaw: float, now_height: np.ndarray, fingertip_z: float | None
+    ) -> tuple[int, float]:
         """(index into ``hands``, lift): the nearest of the first ``BUFFER_CLEARANCE_TRIES`` hand
         positions (nearest first) whose open gripper, lowered to ``fingertip_z``, touches nothing
         standing now, as :meth:`_near_best` checks a goal place; failing that, the same a little
@@ -456,7 +458,7 @@ class PlacePolicy:
         the object's own footprint only, and the fingers open past it: a screwdriver buffered
         3 cm from a soup can standing on its goal knocked the can over as the fingers opened, and
         the can, lying, rolled and went to the bin (rot-clutter-sel episode 1, session 33)."""
-        if fingertip_z is None or now_height is None:
+        if fingertip_z is None:
             return 0, 0.0
         tries = hands[:BUFFER_CLEARANCE_TRIES]
         centre = tries.mean(axis=0)
