@@ -6,7 +6,9 @@ that body's centre of mass along and across the closing axis, its tilt, and its 
 the grasp point against its top overall. For each tip (an object standing within
 ``UPRIGHT_DEG`` before a primitive and tilted past ``TIPPED_DEG`` after it, not in the bin): the primitive,
 its outcome, the object, whether it was the object the primitive acted on (the one nearest a
-grasp or push point, or the one a place carried), and how far it lay from the action point. The simulator's poses are read for the log only; the
+grasp or push point, or the one a place carried), and how far it lay from the action point. For
+each exit (an object on the workspace before a primitive and off it after, not in the bin): the
+same, and where it came to rest. The simulator's poses are read for the log only; the
 agent sees what it always sees. Session 32 found with it that most screwdriver misses closed on
 the shaft, far from the handle's weight (``THIN_SHARE`` in ``policies/push_grasp/policy.py``).
 
@@ -46,7 +48,7 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
 
     world = World()
     agent = make_agent("learned", None, None, None, None, None)
-    state: dict = {"grasps": [], "tips": [], "held": None}
+    state: dict = {"grasps": [], "tips": [], "exits": [], "held": None}
     sample, execute = scene_module.SceneSampler.sample, episode_module.execute
 
     def traced_sample(self, seed, index):
@@ -56,6 +58,7 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
     def traced_execute(prim, action):
         ep = state["episode"]
         before = {b: (np.array(world.pose(b)[0]), world.tilt_deg(b), world.surface_points(b)) for b in ep.bodies}
+        inside = {b for b in ep.bodies if world.in_workspace(b) and not world.in_bin(b)}
         result = execute(prim, action)
         gap = {b: float(np.min(np.hypot(p[:, 0] - action.x, p[:, 1] - action.y))) for b, (_, _, p) in before.items()}
         body = min(gap, key=gap.get)
@@ -70,6 +73,20 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
                         "name": ep.model_of(b).name,
                         "acted_on": b == acted,
                         "gap_cm": round(100 * gap[b], 1),
+                    }
+                )
+        for b in inside:
+            if not world.in_workspace(b) and not world.in_bin(b):
+                x, y, z = world.pose(b)[0]
+                state["exits"].append(
+                    {
+                        "primitive": action.primitive,
+                        "reason": getattr(result, "reason", ""),
+                        "name": ep.model_of(b).name,
+                        "acted_on": b == acted,
+                        "gap_cm": round(100 * gap[b], 1),
+                        "rest": [round(x, 3), round(y, 3), round(z, 3)],
+                        "lost": world.lost(b),
                     }
                 )
         if action.primitive != "grasp":
@@ -98,11 +115,19 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
     out.parent.mkdir(parents=True, exist_ok=True)
     with open(out, "w") as f:
         for i in episodes:
-            state["grasps"], state["tips"], state["held"] = [], [], None
+            state["grasps"], state["tips"], state["exits"], state["held"] = [], [], [], None
             rec = episode_module.run_episode(world, agent, get_setting(setting), resolve_objects(objects), seed, i)
             row = {"episode": i, "completed": rec["completed"], "steps": rec["planning_steps"]}
             f.write(
-                json.dumps({**row, "lower_bound": rec["lower_bound"], "grasps": state["grasps"], "tips": state["tips"]})
+                json.dumps(
+                    {
+                        **row,
+                        "lower_bound": rec["lower_bound"],
+                        "grasps": state["grasps"],
+                        "tips": state["tips"],
+                        "exits": state["exits"],
+                    }
+                )
                 + "\n"
             )
             f.flush()
@@ -128,6 +153,14 @@ def summary(paths: list[Path]) -> None:
         )
         print(f"  tipped over: {sum(tips.values())}")
         for (name, prim, whose), c in sorted(tips.items()):
+            print(f"    {name} by {prim} ({whose}): {c}")
+        exits = collections.Counter(
+            (t["name"], t["primitive"], "itself" if t["acted_on"] else "beside")
+            for e in common
+            for t in rows[e].get("exits", [])
+        )
+        print(f"  left the workspace: {sum(exits.values())}")
+        for (name, prim, whose), c in sorted(exits.items()):
             print(f"    {name} by {prim} ({whose}): {c}")
 
 
