@@ -99,6 +99,7 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
             {
                 "reason": result.reason,
                 "name": ep.model_of(body).name,
+                "thin": action.info.get("thin"),  # the grasper took it on a thin part, nothing thick left
                 "surface_gap_cm": round(100 * gap[body], 1),
                 "along_cm": round(100 * float(offset @ u), 1),
                 "across_cm": round(100 * float(offset @ np.array([-u[1], u[0]])), 1),

@@ -77,7 +77,7 @@ class LearnedGrasper(Grasper):
         memory.grasped(obj, d, view.height)
         self._last_grid = grid
         self.last = d.to_dict()
-        info = {"object": obj, "q": d.q, "rotation": d.rotation}
+        info = {"object": obj, "q": d.q, "rotation": d.rotation, "thin": d.thin}
         if grid != home:
             info["grid_centre"] = grid.center
         return Action(d.primitive, d.x, d.y, d.yaw, d.z, info=info)

@@ -8,7 +8,7 @@ cannot free it); the action is the best cell over both.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -97,6 +97,7 @@ class Decision:
     yaw: float
     z: float | None  # grasp-target height for a grasp
     explored: bool = False
+    thin: bool = False  # taken on a thin part of the target, no clear thick grasp left (THIN_SHARE)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -269,7 +270,7 @@ class PushGraspPolicy:
                 return d
             thin_fallback = d
         if thin_fallback is not None:
-            return thin_fallback
+            return replace(thin_fallback, thin=True)
         head, rot, row, col = (int(v) for v in best)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
 
