@@ -279,6 +279,22 @@ def test_keep_clear_grasps_the_thick_part_of_a_target_unless_only_its_thin_part_
     assert only_thin.primitive == "grasp" and only_thin.row == 90  # better than no grasp
 
 
+def test_keep_clear_finds_the_thick_part_when_the_best_candidates_all_lie_on_the_thin_one():
+    color = np.full((256, 256, 3), 90, np.uint8)
+    height = np.zeros((256, 256), np.float32)
+    height[100:130, 120:136] = 0.037  # a screwdriver's handle, 6 cm along x
+    height[130:196, 126:130] = 0.017  # its shaft, 13 cm on
+    mask = height > 0.005
+    q = torch.full((2, TINY.rotations, 128, 128), -1.0)
+    q[1, :, 72:98, 62:66] = 2.0  # every turn over the shaft: 416 candidates, more than are checked
+    q[1, 4, 57, 64] = 1.0  # the handle, closing across it
+    clear = PushGraspPolicy(PushGraspNet(TINY)).decide(color, height, mask, q=q, keep_clear=True)
+    assert clear.primitive == "grasp" and clear.row == 57 and not clear.thin
+    height[100:130, 120:136] = 0.017  # the same shape, thin all over: its best grasp, thin
+    thin = PushGraspPolicy(PushGraspNet(TINY)).decide(color, height, mask, q=q, keep_clear=True)
+    assert thin.q == 2.0 and not thin.thin  # nothing on it is thin beside the rest
+
+
 def test_keep_clear_keeps_the_hand_off_the_bin_wall_beyond_the_heightmap():
     # rot-sel episode 14: a spoon at the workspace's +y edge, the bin's near wall 3.4 cm past
     # it, where the heightmap cannot show it; grasps closing along y brought the hand onto it.

@@ -270,9 +270,34 @@ class PushGraspPolicy:
                 return d
             thin_fallback = d
         if thin_fallback is not None:
-            return replace(thin_fallback, thin=True)
+            thick = self._thick_grasp(scores, q, height, mask, top, points)
+            return thick if thick is not None else replace(thin_fallback, thin=True)
         head, rot, row, col = (int(v) for v in best)
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
+
+    def _thick_grasp(self, scores, q, height, mask, top: float, points) -> Decision | None:
+        """The best clear grasp on a thick part of the target, among the ``CLEAR_CANDIDATES``
+        best grasps whose cell is on one: a screwdriver's shaft has many more cells and turns
+        than its handle, and the best candidates overall may all lie on it."""
+        ws, stride = self._ws, self.cfg.input_stride
+        k = int(round(GRASP_TOP_RADIUS / ws.pixel_size))
+        t = torch.from_numpy(np.where(mask, height, 0.0).astype(np.float32))[None, None]
+        local = F.max_pool2d(t, 2 * k + 1, stride=1, padding=k)[0, 0].numpy()
+        thick = local >= min(THIN_SHARE * top, THIN_TOP)
+        rows, cols = scores.shape[2:]
+        thick = thick[stride // 2 :: stride, stride // 2 :: stride][:rows, :cols]
+        grasp = np.where(thick[None], scores[1], -np.inf).reshape(-1)
+        n = min(CLEAR_CANDIDATES, int(np.isfinite(grasp).sum()))
+        if not n:
+            return None
+        order = np.argpartition(-grasp, n - 1)[:n]
+        for index in order[np.argsort(-grasp[order], kind="stable")]:
+            rot, row, col = (int(v) for v in np.unravel_index(int(index), scores.shape[1:]))
+            d = self._decision(1, rot, row, col, float(q[1, rot, row, col]), height, mask, False)
+            if self._repeats(d) or self._too_wide(d) or self._thin(d, height, mask, top) or self._hits(points, d):
+                continue
+            return d
+        return None
 
     def _repeats(self, d: Decision) -> bool:
         """Whether grasp ``d``, as executed (centred), is one of the ``failed`` grasps (x, y,
