@@ -275,3 +275,31 @@ def test_a_mostly_hidden_piece_paired_with_the_held_objects_goal_is_judged_on_wh
     assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == [2, 4]
     scene.match[1] = None  # not a piece of it: too little left to tell, as before
     assert masks.lifted_with(_obs(), 1, gone, seen, 0.5) == [4]
+
+
+def test_places_the_arm_model_finds_out_of_reach_are_not_tried(monkeypatch):
+    """The next best turn is asked for instead (rot episode 44: a plum turned to yaws the arm
+    could not reach, three grasps in a row); with no turn in reach, a buffer."""
+    from declutter.policies.place.policy import PlaceDecision
+
+    scene = _scene()
+    placer = _placer(scene)
+    placer.arm = SimpleNamespace(reaches_place=lambda x, y, yaw, grasp_z, lift=0.0: yaw > 1.0)
+    img = np.zeros((480, 640, 3), np.uint8)
+    depth = np.full((480, 640), 1.0, np.float32)
+    obs = Observation(img, depth, img, depth, np.array([[615.0, 0, 320], [0, 615, 240], [0, 0, 1]]), np.eye(4), True)
+    asked = []
+
+    def decide(*a, **k):
+        asked.append(list(k["avoid_turns"]))
+        turn = 0.5 * len(k["avoid_turns"])  # the next best turn past those ruled out
+        return PlaceDecision("goal", 0.6, 0.1, 0.3 + turn, turn)
+
+    monkeypatch.setattr(placer.policy, "decide", decide)
+    monkeypatch.setattr(placer.policy, "decide_buffer", lambda *a, **k: PlaceDecision("buffer", 0.4, 0.1, 1.2))
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.02, 0.3))
+    placed = placer.plan(obs)
+    assert placed.info["to"] == "goal" and placed.yaw > 1.0 and asked == [[], [0.0], [0.0, 0.5]]
+    placer.arm = SimpleNamespace(reaches_place=lambda *a, **k: False)  # nothing reaches: no place is tried
+    placer.observe_grasp(_obs(), 2, Action("grasp", 0.45, 0.02, 0.3))
+    assert placer.plan(obs).info["to"] == "buffer"

@@ -17,11 +17,12 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import binary_dilation
 
+from declutter.agents.arm_model import ArmModel
 from declutter.agents.base import Action, Observation, Placer
 from declutter.agents.graspers.masks import MaskSource, TargetView
-from declutter.policies.place.policy import OCCUPIED_HEIGHT, PlacePolicy, grasp_point, wrist_yaw
+from declutter.policies.place.policy import OCCUPIED_HEIGHT, PlacePolicy, carry, grasp_point, wrist_yaw
 from declutter.simulation.heightmap import project_heightmap
-from declutter.simulation.primitives import normalize_grasp_yaw, release_fingertip_z
+from declutter.simulation.primitives import grasp_target_z, normalize_grasp_yaw, release_fingertip_z
 from declutter.simulation.robot import WRIST_YAW_WINDOW, Panda
 
 # A target picked up with its centre this near where the last buffer move set one down is
@@ -46,20 +47,23 @@ LEFT_GROW_CELLS = 2  # the rim of what stayed goes with it
 # was taken, and the spoon went to a buffer instead of back onto it (rot episode 79, twice).
 HELD_RIM_CELLS = 3
 SAME_GOAL_SHARE = 0.5  # a lifted instance whose goal footprint is this much the held one's is a piece of it
+REACH_TRIES = 4  # places the arm model finds out of reach, each ruled out, before another kind is tried
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
 
 
-def grasp_yaw_for_turn(yaw: float, turn: float) -> float:
+def grasp_yaw_for_turn(yaw: float, turn: float, reaches=None) -> float:
     """Of ``yaw`` and the same grasp half a turn round (both inside the wrist's window), the one
-    that leaves the wrist most room to turn the object by ``turn`` afterwards."""
-    best, room = yaw, -math.inf
+    that leaves the wrist most room to turn the object by ``turn`` afterwards; with
+    ``reaches(grasp_yaw, release_yaw)`` (the arm reaches both poses), one it says yes to first."""
+    best, room = yaw, (-math.inf, -math.inf)
     for y in (yaw, yaw + math.pi, yaw - math.pi):
         if not Panda.wrist_can_turn_to(y):
             continue
         end = wrist_yaw(y, turn)
         margin = -1.0 if end is None else min(end - WRIST_YAW_WINDOW[0], WRIST_YAW_WINDOW[1] - end)
-        if margin > room:
-            best, room = y, margin
+        rank = (float(reaches is None or (end is not None and reaches(y, end))), margin)
+        if rank > room:
+            best, room = y, rank
     return best
 
 
@@ -67,8 +71,17 @@ class LearnedPlacer(Placer):
     name = "learned"
     needs_images = True
 
-    def __init__(self, policy: PlacePolicy, masks: MaskSource, use_matching: bool = True, buffers_in_view: bool = True):
+    def __init__(
+        self,
+        policy: PlacePolicy,
+        masks: MaskSource,
+        use_matching: bool = True,
+        buffers_in_view: bool = True,
+        arm: ArmModel | None = None,
+    ):
         self.policy, self.masks, self.use_matching = policy, masks, use_matching
+        # The agent's model of its arm: poses it cannot reach are not tried (``_reachable``).
+        self.arm = arm
         # Buffers out of the goal image's blind spots where there is room (PlacePolicy.decide_buffer).
         self.buffers_in_view = buffers_in_view
         self.uses_ground_truth = masks.uses_ground_truth
@@ -80,7 +93,8 @@ class LearnedPlacer(Placer):
     def from_pretrained(
         cls, masks: MaskSource, weights: str | Path | None = None, use_matching: bool = True
     ) -> LearnedPlacer:
-        return cls(PlacePolicy.from_pretrained(Path(weights) if weights else DEFAULT_WEIGHTS), masks, use_matching)
+        policy = PlacePolicy.from_pretrained(Path(weights) if weights else DEFAULT_WEIGHTS)
+        return cls(policy, masks, use_matching, arm=ArmModel())
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)
@@ -116,9 +130,11 @@ class LearnedPlacer(Placer):
             self._turn_prior = self.masks.goal_turn(obs, obj) if self.use_matching and self._matched else None
             # Unpaired, but some goal is unfilled: perhaps its object, moved now because it is in the way.
             self._maybe = not self._matched and self.masks.may_be_target(obs, obj)
-            if self._turn_prior is not None:
-                action = replace(action, yaw=grasp_yaw_for_turn(normalize_grasp_yaw(action.yaw), self._turn_prior))
             view = self.masks.view(obs, obj, ws)
+            if self._turn_prior is not None:
+                reaches = self._reaches_goal(view, action)
+                yaw = grasp_yaw_for_turn(normalize_grasp_yaw(action.yaw), self._turn_prior, reaches)
+                action = replace(action, yaw=yaw)
         self._grasp = (view, action)
         self._obj, self._lift_checked, self.last_lifted = obj, self._stray is not None, []
         self._lifted_cells = None
@@ -127,6 +143,28 @@ class LearnedPlacer(Placer):
         self._failed_turns: list[float] = []
         self._failed_buffers: list[tuple[float, float]] = []
         return action
+
+    def _reaches_goal(self, view: TargetView, grasp: Action):
+        """``reaches(grasp_yaw, release_yaw)`` for ``grasp_yaw_for_turn``: the arm reaches the
+        grasp, and the place that sets the object's centre on its goal's (the goal object's
+        footprint, ``self._region``); None without an arm model or a footprint."""
+        if self.arm is None or self._region is None or not self._region.any() or not view.mask.any():
+            return None
+        ws = self.policy.workspace
+        anchor, centre = grasp_point(view.mask, ws), ws.mask_xy(self._region).mean(axis=0)
+        hand = np.array([grasp.x, grasp.y])
+
+        def reaches(grasp_yaw: float, release_yaw: float) -> bool:
+            x, y = carry(hand, anchor, centre, release_yaw - grasp_yaw)
+            return self.arm.reaches(grasp.x, grasp.y, grasp_yaw, grasp_target_z(grasp.z)) and self.arm.reaches_place(
+                x, y, release_yaw, grasp.z
+            )
+
+        return reaches
+
+    def _reachable(self, d, grasp: Action) -> bool:
+        """Whether the arm reaches place decision ``d`` (always, without an arm model)."""
+        return self.arm is None or d.to == "bin" or self.arm.reaches_place(d.x, d.y, d.yaw, grasp.z, d.lift)
 
     def _bring_back(self, obs: Observation, view: TargetView, grasp: Action) -> Action:
         """The free spot on the workspace, off every goal, nearest to where the stray lay."""
@@ -304,22 +342,26 @@ class LearnedPlacer(Placer):
         goal_taken = False
 
         def buffer():  # the place off every goal, as the unpaired object and the last try take it
-            return self.policy.decide_buffer(
-                view,
-                (grasp.x, grasp.y),
-                grasp_yaw,
-                now_height,
-                goal_height,
-                anchor,
-                avoid,
-                goal_unseen=goal_unseen,
-                fingertip_z=release_fingertip_z(grasp.z),
-            )
+            out_of_reach = list(avoid)
+            for _ in range(REACH_TRIES):
+                d = self.policy.decide_buffer(
+                    view,
+                    (grasp.x, grasp.y),
+                    grasp_yaw,
+                    now_height,
+                    goal_height,
+                    anchor,
+                    out_of_reach,
+                    goal_unseen=goal_unseen,
+                    fingertip_z=release_fingertip_z(grasp.z),
+                )
+                if self._reachable(d, grasp):
+                    break
+                out_of_reach.append((d.x, d.y))
+            return d
 
-        if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
-            d = buffer()
-        else:
-            d = self.policy.decide(
+        def goal(turns_out_of_reach):
+            return self.policy.decide(
                 goal_color,
                 goal_height,
                 view.color,
@@ -333,12 +375,23 @@ class LearnedPlacer(Placer):
                 fingertip_z=release_fingertip_z(grasp.z),
                 anchor_xy=anchor,
                 turn_prior=self._turn_prior,
-                avoid_turns=self._failed_turns,
+                avoid_turns=self._failed_turns + turns_out_of_reach,
                 avoid_buffers=avoid,
                 goal_unseen=goal_unseen,
             )
+
+        if not self._matched:  # a buffer until the end, when it may pair with the unfilled goal
+            d = buffer()
+        else:
+            d, out_of_reach = goal([]), []
+            while d.to == "goal" and not self._reachable(d, grasp) and len(out_of_reach) < REACH_TRIES:
+                out_of_reach.append(d.turn)  # the next best turn, as after a place that failed
+                d = goal(out_of_reach)
             goal_taken = d.to != "goal"
-            if self._tries == 3 and d.to == "goal":  # the goal was out of reach twice: try a buffer
+            # The goal was out of reach twice, or at every turn the arm model tried: a buffer.
+            if d.to == "goal" and (self._tries == 3 or not self._reachable(d, grasp)):
+                d = buffer()
+            elif d.to == "buffer" and not self._reachable(d, grasp):
                 d = buffer()
             if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
                 self._failed_turns.append(d.turn)

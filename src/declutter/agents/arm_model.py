@@ -1,0 +1,39 @@
+"""The agent's own model of its arm: a Panda alone in a kinematics-only BulletClient that the
+agent owns, for checking a pose's reach before acting on it, as a real robot checks its plan
+against its own URDF. Nothing of the scene is in it, so it tells the agent about its arm,
+never about the simulator's state; its answers equal the executor's (``reachable_from_above``
+starts every IK solve from the home pose).
+
+A place whose pose the arm could not reach cost a buffer and a grasp again: a plum whose goal
+lay 35 cm from the base was turned to yaws the arm could not reach three grasps in a row (rot
+episode 44, session 34: 6 steps against a lower bound of 3).
+"""
+
+from __future__ import annotations
+
+import pybullet as pb
+from pybullet_utils.bullet_client import BulletClient
+
+from declutter.simulation.primitives import PLACE_ABOVE_GRASP, grasp_target_z, reachable_from_above
+from declutter.simulation.robot import Panda, RobotConfig
+
+
+class ArmModel:
+    def __init__(self, config: RobotConfig | None = None):
+        self._client = BulletClient(connection_mode=pb.DIRECT)
+        self._robot = Panda(self._client, config)
+
+    def reaches(self, x: float, y: float, yaw: float, z: float) -> bool:
+        """Whether the hand reaches grasp-target height ``z`` at (x, y) with the closing axis at
+        ``yaw``, and the safe height straight above it (what every primitive moves through)."""
+        return reachable_from_above(self._robot, x, y, yaw, z)
+
+    def reaches_place(self, x: float, y: float, yaw: float, grasp_z: float | None, lift: float = 0.0) -> bool:
+        """Whether :meth:`Primitives.place` can set down at (x, y, ``yaw``) an object grasped
+        by a grasp action of height ``grasp_z`` (its ``Action.z``), released ``lift`` higher."""
+        return self.reaches(x, y, yaw, grasp_target_z(grasp_z) + PLACE_ABOVE_GRASP + max(0.0, float(lift)))
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.disconnect()
+            self._client = None
