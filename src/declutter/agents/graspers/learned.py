@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from declutter.agents.arm_model import ArmModel
 from declutter.agents.base import Action, Grasper, Observation
 from declutter.agents.graspers.masks import MaskSource
 from declutter.policies.push_grasp.policy import FailedGraspMemory, PushGraspPolicy
@@ -31,8 +32,10 @@ class LearnedGrasper(Grasper):
         keep_clear: bool = True,
         centre: bool = True,
         reach_off_workspace: bool = True,
+        arm: ArmModel | None = None,
     ):
         self.policy, self.masks, self.keep_clear, self.centre = policy, masks, keep_clear, centre
+        self.arm = arm  # the agent's model of its arm: candidates out of its reach are passed over
         self.reach_off_workspace = reach_off_workspace
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
@@ -40,7 +43,7 @@ class LearnedGrasper(Grasper):
     @classmethod
     def from_pretrained(cls, masks: MaskSource, weights: str | Path | None = None) -> LearnedGrasper:
         folder = Path(weights) if weights else DEFAULT_WEIGHTS
-        return cls(PushGraspPolicy.from_pretrained(folder), masks)
+        return cls(PushGraspPolicy.from_pretrained(folder), masks, arm=ArmModel())
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)
@@ -71,6 +74,7 @@ class LearnedGrasper(Grasper):
             centre=self.centre,
             failed=memory.failed,
             workspace=None if grid == home else grid,
+            reaches=None if self.arm is None else self._reaches,
         )
         if d.primitive == "push" and not allow_push:
             return None
@@ -81,6 +85,11 @@ class LearnedGrasper(Grasper):
         if grid != home:
             info["grid_centre"] = grid.center
         return Action(d.primitive, d.x, d.y, d.yaw, d.z, info=info)
+
+    def _reaches(self, d) -> bool:
+        if d.primitive == "push":
+            return self.arm.reaches_push(d.x, d.y, d.yaw)
+        return self.arm.reaches_grasp(d.x, d.y, d.yaw, d.z)
 
     def _remember_last(self, obs: Observation, height, grid: WorkspaceConfig) -> None:
         """Tell the last decision's memory how it went, from a heightmap on its own grid. When

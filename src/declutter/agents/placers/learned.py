@@ -54,14 +54,15 @@ DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "
 def grasp_yaw_for_turn(yaw: float, turn: float, reaches=None) -> float:
     """Of ``yaw`` and the same grasp half a turn round (both inside the wrist's window), the one
     that leaves the wrist most room to turn the object by ``turn`` afterwards; with
-    ``reaches(grasp_yaw, release_yaw)`` (the arm reaches both poses), one it says yes to first."""
+    ``reaches(grasp_yaw, release_yaw)`` (2: the arm reaches both poses, 1: the grasp only,
+    0: not the grasp), the one it rates highest first."""
     best, room = yaw, (-math.inf, -math.inf)
     for y in (yaw, yaw + math.pi, yaw - math.pi):
         if not Panda.wrist_can_turn_to(y):
             continue
         end = wrist_yaw(y, turn)
         margin = -1.0 if end is None else min(end - WRIST_YAW_WINDOW[0], WRIST_YAW_WINDOW[1] - end)
-        rank = (float(reaches is None or (end is not None and reaches(y, end))), margin)
+        rank = (0.0 if reaches is None or end is None else float(reaches(y, end)), margin)
         if rank > room:
             best, room = y, rank
     return best
@@ -145,20 +146,21 @@ class LearnedPlacer(Placer):
         return action
 
     def _reaches_goal(self, view: TargetView, grasp: Action):
-        """``reaches(grasp_yaw, release_yaw)`` for ``grasp_yaw_for_turn``: the arm reaches the
-        grasp, and the place that sets the object's centre on its goal's (the goal object's
-        footprint, ``self._region``); None without an arm model or a footprint."""
+        """``reaches(grasp_yaw, release_yaw)`` for ``grasp_yaw_for_turn``: 2 if the arm reaches
+        the grasp and the place that sets the object's centre on its goal's (the goal object's
+        footprint, ``self._region``), 1 the grasp only, 0 not the grasp; None without an arm
+        model or a footprint."""
         if self.arm is None or self._region is None or not self._region.any() or not view.mask.any():
             return None
         ws = self.policy.workspace
         anchor, centre = grasp_point(view.mask, ws), ws.mask_xy(self._region).mean(axis=0)
         hand = np.array([grasp.x, grasp.y])
 
-        def reaches(grasp_yaw: float, release_yaw: float) -> bool:
+        def reaches(grasp_yaw: float, release_yaw: float) -> int:
+            if not self.arm.reaches(grasp.x, grasp.y, grasp_yaw, grasp_target_z(grasp.z)):
+                return 0
             x, y = carry(hand, anchor, centre, release_yaw - grasp_yaw)
-            return self.arm.reaches(grasp.x, grasp.y, grasp_yaw, grasp_target_z(grasp.z)) and self.arm.reaches_place(
-                x, y, release_yaw, grasp.z
-            )
+            return 1 + int(self.arm.reaches_place(x, y, release_yaw, grasp.z))
 
         return reaches
 

@@ -28,6 +28,7 @@ PUSH_START_MAX_HEIGHT = 0.012  # m: a push starts on bare table (fingers lowered
 PUSH_REACH = 0.10  # m: pushes start within this distance of the target
 FINGER_FOOTPRINT = 0.012  # m: half-size of the closed fingers' footprint at the push start
 CLEAR_CANDIDATES = 200  # best actions checked for a gripper clear of neighbours (keep_clear)
+REACH_CHECKS = 24  # candidates out of the arm's reach passed over per decision (2-4 ms a check)
 GRASP_TOP_RADIUS = 0.012  # m: the target's top near the grasp point sets the grasp height
 CENTRE_SLAB = 0.01  # m: half-width across the closing axis of the target strip a grasp is centred on
 CENTRE_SHIFT_MAX = 0.03  # m: a grasp is moved at most this far along its closing axis
@@ -205,6 +206,7 @@ class PushGraspPolicy:
         centre: bool = False,
         failed: list[tuple[float, float, float]] | None = None,
         workspace: WorkspaceConfig | None = None,
+        reaches=None,
     ) -> Decision:
         """Best masked action; with probability ``epsilon`` (drawn from ``rng``) a random valid one.
 
@@ -219,10 +221,13 @@ class PushGraspPolicy:
         middle of the target between the open fingers (``centred_grasp``). ``workspace``: the grid these maps
         cover, if not the policy's own (the same size, moved to reach an object off it; the
         network is fully convolutional, so only the pixel-to-world geometry changes).
+        ``reaches(decision)``, with ``keep_clear``: whether the arm can execute it (the agent's
+        arm model); the first ``REACH_CHECKS`` candidates it says no to are passed over.
         """
         self._ws = self._grid(workspace)
         self._centre = self._ws.mask_xy(mask) if centre else None
         self._failed = failed or []
+        self._reaches, self._reach_checks = reaches, 0
         q = self.q_maps(color, height, mask) if q is None else q
         push_ok, grasp_ok = action_masks(
             height, mask, self.cfg, self._ws, None if workspace is None else self.workspace
@@ -264,7 +269,7 @@ class PushGraspPolicy:
             thin = self._thin(d, height, mask, top)
             if thin_fallback is not None and (thin or d.primitive == "push"):
                 continue  # only a clear grasp on a thick part beats the thin one now
-            if self._hits(points, d):
+            if self._hits(points, d) or self._out_of_reach(d):
                 continue
             if not thin:
                 return d
@@ -296,8 +301,21 @@ class PushGraspPolicy:
             d = self._decision(1, rot, row, col, float(q[1, rot, row, col]), height, mask, False)
             if self._repeats(d) or self._too_wide(d) or self._thin(d, height, mask, top) or self._hits(points, d):
                 continue
+            if self._out_of_reach(d):
+                continue
             return d
         return None
+
+    def _out_of_reach(self, d: Decision) -> bool:
+        """Whether the arm model says the arm cannot execute ``d`` (a grasp or push the executor
+        would refuse with ``ik_failed``, a planning step spent for nothing); once
+        ``REACH_CHECKS`` such answers came, no more are asked for this decision."""
+        if self._reaches is None or self._reach_checks >= REACH_CHECKS:
+            return False
+        if self._reaches(d):
+            return False
+        self._reach_checks += 1
+        return True
 
     def _repeats(self, d: Decision) -> bool:
         """Whether grasp ``d``, as executed (centred), is one of the ``failed`` grasps (x, y,
