@@ -290,9 +290,9 @@ def test_keep_clear_finds_the_thick_part_when_the_best_candidates_all_lie_on_the
     q[1, 4, 57, 64] = 1.0  # the handle, closing across it
     clear = PushGraspPolicy(PushGraspNet(TINY)).decide(color, height, mask, q=q, keep_clear=True)
     assert clear.primitive == "grasp" and clear.row == 57 and not clear.thin
-    height[100:130, 120:136] = 0.017  # the same shape, thin all over: its best grasp, thin
-    thin = PushGraspPolicy(PushGraspNet(TINY)).decide(color, height, mask, q=q, keep_clear=True)
-    assert thin.q == 2.0 and not thin.thin  # nothing on it is thin beside the rest
+    height[100:130, 120:136] = 0.017  # the same shape, thin all over: nothing on it is thin
+    flat = PushGraspPolicy(PushGraspNet(TINY)).decide(color, height, mask, q=q, keep_clear=True)
+    assert flat.q == 2.0 and not flat.thin  # beside the rest of it, so its best grasp is taken
 
 
 def test_keep_clear_keeps_the_hand_off_the_bin_wall_beyond_the_heightmap():
