@@ -58,37 +58,29 @@ def run(setting: str, episodes: list[int], out: Path, seed: int = 0, objects: st
     def traced_execute(prim, action):
         ep = state["episode"]
         before = {b: (np.array(world.pose(b)[0]), world.tilt_deg(b), world.surface_points(b)) for b in ep.bodies}
-        inside = {b for b in ep.bodies if world.in_workspace(b) and not world.in_bin(b)}
+        inside = [b for b in ep.bodies if world.in_workspace(b) and not world.in_bin(b)]
         result = execute(prim, action)
         gap = {b: float(np.min(np.hypot(p[:, 0] - action.x, p[:, 1] - action.y))) for b, (_, _, p) in before.items()}
         body = min(gap, key=gap.get)
         acted = state["held"] if action.primitive.startswith("place") else body
         state["held"] = body if action.primitive == "grasp" else None
+
+        def moved(b) -> dict:  # what a tip and an exit both log of the object the primitive moved
+            return {
+                "primitive": action.primitive,
+                "reason": getattr(result, "reason", ""),
+                "name": ep.model_of(b).name,
+                "acted_on": b == acted,
+                "gap_cm": round(100 * gap[b], 1),
+            }
+
         for b, (_, tilt, _) in before.items():
             if tilt < UPRIGHT_DEG and world.tilt_deg(b) > TIPPED_DEG and not world.in_bin(b):
-                state["tips"].append(
-                    {
-                        "primitive": action.primitive,
-                        "reason": getattr(result, "reason", ""),
-                        "name": ep.model_of(b).name,
-                        "acted_on": b == acted,
-                        "gap_cm": round(100 * gap[b], 1),
-                    }
-                )
+                state["tips"].append(moved(b))
         for b in inside:
             if not world.in_workspace(b) and not world.in_bin(b):
-                x, y, z = world.pose(b)[0]
-                state["exits"].append(
-                    {
-                        "primitive": action.primitive,
-                        "reason": getattr(result, "reason", ""),
-                        "name": ep.model_of(b).name,
-                        "acted_on": b == acted,
-                        "gap_cm": round(100 * gap[b], 1),
-                        "rest": [round(x, 3), round(y, 3), round(z, 3)],
-                        "lost": world.lost(b),
-                    }
-                )
+                rest = [round(float(v), 3) for v in world.pose(b)[0]]
+                state["exits"].append({**moved(b), "rest": rest, "lost": world.lost(b)})
         if action.primitive != "grasp":
             return result
         com, tilt, points = before[body]
@@ -147,22 +139,15 @@ def summary(paths: list[Path]) -> None:
         print(f"{path}: {len(common)} episodes, {len(done)} completed, {ratio} x the lower bound")
         for name in sorted({n for n, _ in tally}):
             print(f"  {name}: " + ", ".join(f"{r} {c}" for (n, r), c in sorted(tally.items()) if n == name))
-        tips = collections.Counter(
-            (t["name"], t["primitive"], "itself" if t["acted_on"] else "beside")
-            for e in common
-            for t in rows[e].get("tips", [])
-        )
-        print(f"  tipped over: {sum(tips.values())}")
-        for (name, prim, whose), c in sorted(tips.items()):
-            print(f"    {name} by {prim} ({whose}): {c}")
-        exits = collections.Counter(
-            (t["name"], t["primitive"], "itself" if t["acted_on"] else "beside")
-            for e in common
-            for t in rows[e].get("exits", [])
-        )
-        print(f"  left the workspace: {sum(exits.values())}")
-        for (name, prim, whose), c in sorted(exits.items()):
-            print(f"    {name} by {prim} ({whose}): {c}")
+        for key, title in (("tips", "tipped over"), ("exits", "left the workspace")):
+            moves = collections.Counter(
+                (t["name"], t["primitive"], "itself" if t["acted_on"] else "beside")
+                for e in common
+                for t in rows[e].get(key, [])
+            )
+            print(f"  {title}: {sum(moves.values())}")
+            for (name, prim, whose), c in sorted(moves.items()):
+                print(f"    {name} by {prim} ({whose}): {c}")
 
 
 def main() -> None:
