@@ -17,9 +17,9 @@ import pybullet as pb
 from pybullet_utils.bullet_client import BulletClient
 
 from declutter.simulation.primitives import (
-    PLACE_ABOVE_GRASP,
     grasp_target_z,
     normalize_grasp_yaw,
+    place_height,
     push_reachable,
     reachable_from_above,
 )
@@ -47,7 +47,7 @@ class ArmModel:
     def reaches_place(self, x: float, y: float, yaw: float, grasp_z: float | None, lift: float = 0.0) -> bool:
         """Whether :meth:`Primitives.place` can set down at (x, y, ``yaw``) an object grasped
         by a grasp action of height ``grasp_z`` (its ``Action.z``), released ``lift`` higher."""
-        return self.reaches(x, y, yaw, grasp_target_z(grasp_z) + PLACE_ABOVE_GRASP + max(0.0, float(lift)))
+        return self.reaches(x, y, yaw, place_height(grasp_target_z(grasp_z), lift))
 
     def close(self) -> None:
         if self._client is not None:

@@ -64,6 +64,12 @@ def release_fingertip_z(grasp_z: float | None) -> float:
     return grasp_target_z(grasp_z) + PLACE_ABOVE_GRASP - FINGERTIP_BELOW_TARGET
 
 
+def place_height(grasp_target: float, lift: float = 0.0) -> float:
+    """Grasp-target height at which :meth:`Primitives.place` lets go of an object grasped at
+    grasp-target height ``grasp_target``, released ``lift`` higher."""
+    return grasp_target + PLACE_ABOVE_GRASP + max(0.0, float(lift))
+
+
 def push_path(x: float, y: float, yaw: float, length: float = PUSH_LENGTH) -> tuple[tuple, tuple, float, float]:
     """(start, end, finger yaw, fingertip-target height) of a straight push along ``yaw``."""
     end = (x + length * math.cos(yaw), y + length * math.sin(yaw))
@@ -168,7 +174,7 @@ class Primitives:
             self.grasp_z = None
             self.park()
             return self._result("place", False, "not_holding", params, start)
-        z = self.grasp_z + PLACE_ABOVE_GRASP + max(0.0, float(lift))
+        z = place_height(self.grasp_z, lift)
         if not reachable_from_above(self.robot, x, y, yaw, z):
             return self._result("place", False, "ik_failed", params, start)
         ok, reason = self._set_down(x, y, yaw, z, self.grasp_z, open_steps=30)

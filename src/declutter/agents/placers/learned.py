@@ -22,7 +22,7 @@ from declutter.agents.base import Action, Observation, Placer
 from declutter.agents.graspers.masks import MaskSource, TargetView
 from declutter.policies.place.policy import OCCUPIED_HEIGHT, PlacePolicy, carry, grasp_point, wrist_yaw
 from declutter.simulation.heightmap import project_heightmap
-from declutter.simulation.primitives import grasp_target_z, normalize_grasp_yaw, release_fingertip_z
+from declutter.simulation.primitives import normalize_grasp_yaw, release_fingertip_z
 from declutter.simulation.robot import WRIST_YAW_WINDOW, Panda
 
 # A target picked up with its centre this near where the last buffer move set one down is
@@ -157,7 +157,7 @@ class LearnedPlacer(Placer):
         hand = np.array([grasp.x, grasp.y])
 
         def reaches(grasp_yaw: float, release_yaw: float) -> int:
-            if not self.arm.reaches(grasp.x, grasp.y, grasp_yaw, grasp_target_z(grasp.z)):
+            if not self.arm.reaches_grasp(grasp.x, grasp.y, grasp_yaw, grasp.z):
                 return 0
             x, y = carry(hand, anchor, centre, release_yaw - grasp_yaw)
             return 1 + int(self.arm.reaches_place(x, y, release_yaw, grasp.z))

@@ -104,6 +104,15 @@ class Decision:
         return asdict(self)
 
 
+def _best_first(flat: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the (at most) ``k`` best finite scores of ``flat``, best first."""
+    k = min(k, int(np.isfinite(flat).sum()))
+    if not k:
+        return np.array([], dtype=int)
+    order = np.argpartition(-flat, k - 1)[:k]
+    return order[np.argsort(-flat[order], kind="stable")]
+
+
 def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
     """Square dilation by ``radius`` cells (two separable max-pools: cheap at any radius)."""
     if radius <= 0:
@@ -252,10 +261,7 @@ class PushGraspPolicy:
         return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, explored)
 
     def _clear_decision(self, scores, q, height, mask, best) -> Decision:
-        flat = scores.reshape(-1)
-        k = min(CLEAR_CANDIDATES, int(np.isfinite(flat).sum()))
-        order = np.argpartition(-flat, k - 1)[:k] if k else np.array([], dtype=int)
-        order = order[np.argsort(-flat[order], kind="stable")]
+        order = _best_first(scores.reshape(-1), CLEAR_CANDIDATES)
         points, thin_fallback = None, None
         top = float(np.percentile(height[mask], TOP_PERCENTILE)) if mask.any() else 0.0  # the target's, for _thin
         for index in order:
@@ -292,16 +298,12 @@ class PushGraspPolicy:
         rows, cols = scores.shape[2:]
         thick = thick[stride // 2 :: stride, stride // 2 :: stride][:rows, :cols]
         grasp = np.where(thick[None], scores[1], -np.inf).reshape(-1)
-        n = min(CLEAR_CANDIDATES, int(np.isfinite(grasp).sum()))
-        if not n:
-            return None
-        order = np.argpartition(-grasp, n - 1)[:n]
-        for index in order[np.argsort(-grasp[order], kind="stable")]:
+        for index in _best_first(grasp, CLEAR_CANDIDATES):
             rot, row, col = (int(v) for v in np.unravel_index(int(index), scores.shape[1:]))
             d = self._decision(1, rot, row, col, float(q[1, rot, row, col]), height, mask, False)
             if self._repeats(d) or self._too_wide(d) or self._thin(d, height, mask, top) or self._hits(points, d):
                 continue
-            if self._out_of_reach(d):
+            if self._out_of_reach(d):  # asked last: each refusal counts against REACH_CHECKS
                 continue
             return d
         return None
