@@ -61,8 +61,9 @@ def _masks(sequencer):
     return OracleBodyMasks() if sequencer is None else SequencerInstanceMasks(sequencer)
 
 
-def make_placer(name: str, sequencer=None, weights=None):
-    """A placer part; the learned one takes the grasped object's mask like a pixel grasper."""
+def make_placer(name: str, sequencer=None, weights=None, arm=None):
+    """A placer part; the learned one takes the grasped object's mask like a pixel grasper, and
+    ``arm`` (an ``ArmModel``, default its own) to check its places' reach."""
     if name not in PLACERS:
         raise ValueError(f"unknown placer {name!r}; choose from {', '.join(PLACERS)}")
     if name == "oracle":
@@ -71,12 +72,13 @@ def make_placer(name: str, sequencer=None, weights=None):
         return OraclePlacer()
     from declutter.agents.placers.learned import LearnedPlacer
 
-    return LearnedPlacer.from_pretrained(_masks(sequencer), weights)
+    return LearnedPlacer.from_pretrained(_masks(sequencer), weights, arm=arm)
 
 
-def make_grasper(name: str, sequencer=None, weights=None):
+def make_grasper(name: str, sequencer=None, weights=None, arm=None):
     """A grasper part; pixel graspers take the chosen object's mask from ``sequencer``'s
-    segmentation, or from the simulator when the sequencer is the oracle (``None``)."""
+    segmentation, or from the simulator when the sequencer is the oracle (``None``); the
+    learned one checks its candidates' reach with ``arm`` (an ``ArmModel``, default its own)."""
     if name not in GRASPERS:
         raise ValueError(f"unknown grasper {name!r}; choose from {', '.join(GRASPERS)}")
     if name == "oracle":
@@ -90,7 +92,7 @@ def make_grasper(name: str, sequencer=None, weights=None):
         return HeuristicGrasper(masks)
     from declutter.agents.graspers.learned import LearnedGrasper
 
-    return LearnedGrasper.from_pretrained(masks, weights)
+    return LearnedGrasper.from_pretrained(masks, weights, arm=arm)
 
 
 def make_agent(
@@ -114,19 +116,24 @@ def make_agent(
     seq, seg, match = resolve_parts(sequencer, segmenter, matcher)
     pixel_grasper = grasper not in (None, "oracle")
     pixel_placer = placer not in (None, "oracle")
+    arm = None
+    if grasper == "learned" and placer == "learned":  # one model of the arm for both (0.5 s to load)
+        from declutter.agents.arm_model import ArmModel
+
+        arm = ArmModel()
     if seq == "oracle":
         if not (pixel_grasper or pixel_placer):
             return agent
         part = agent.sequencer
-        grasp_part = make_grasper(grasper) if pixel_grasper else agent.grasper
-        place_part = make_placer(placer) if pixel_placer else agent.placer
+        grasp_part = make_grasper(grasper, arm=arm) if pixel_grasper else agent.grasper
+        place_part = make_placer(placer, arm=arm) if pixel_placer else agent.placer
     else:
         from declutter.agents.oracle.instance_bridge import OracleBodyOfInstance
         from declutter.agents.sequencers.registry import make_sequencer
 
         part = make_sequencer(seq, segmenter=seg, matcher=match)
-        grasp_part = make_grasper(grasper, sequencer=part) if pixel_grasper else agent.grasper
-        place_part = make_placer(placer, sequencer=part) if pixel_placer else agent.placer
+        grasp_part = make_grasper(grasper, sequencer=part, arm=arm) if pixel_grasper else agent.grasper
+        place_part = make_placer(placer, sequencer=part, arm=arm) if pixel_placer else agent.placer
         if seg != "oracle" and not pixel_grasper:
             # The oracle grasper acts on bodies: it is told which body each instance shows.
             if pixel_placer:

@@ -41,9 +41,12 @@ class LearnedGrasper(Grasper):
         self.last: dict = {}
 
     @classmethod
-    def from_pretrained(cls, masks: MaskSource, weights: str | Path | None = None) -> LearnedGrasper:
+    def from_pretrained(
+        cls, masks: MaskSource, weights: str | Path | None = None, arm: ArmModel | None = None
+    ) -> LearnedGrasper:
+        """``arm``: the agent's arm model, shared with its other parts (default: its own)."""
         folder = Path(weights) if weights else DEFAULT_WEIGHTS
-        return cls(PushGraspPolicy.from_pretrained(folder), masks, arm=ArmModel())
+        return cls(PushGraspPolicy.from_pretrained(folder), masks, arm=arm or ArmModel())
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)

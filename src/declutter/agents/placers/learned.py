@@ -92,10 +92,15 @@ class LearnedPlacer(Placer):
 
     @classmethod
     def from_pretrained(
-        cls, masks: MaskSource, weights: str | Path | None = None, use_matching: bool = True
+        cls,
+        masks: MaskSource,
+        weights: str | Path | None = None,
+        use_matching: bool = True,
+        arm: ArmModel | None = None,
     ) -> LearnedPlacer:
+        """``arm``: the agent's arm model, shared with its other parts (default: its own)."""
         policy = PlacePolicy.from_pretrained(Path(weights) if weights else DEFAULT_WEIGHTS)
-        return cls(policy, masks, use_matching, arm=ArmModel())
+        return cls(policy, masks, use_matching, arm=arm or ArmModel())
 
     def reset(self, ground_truth=None) -> None:
         self.masks.reset(ground_truth)
@@ -386,14 +391,14 @@ class LearnedPlacer(Placer):
             d = buffer()
         else:
             d, out_of_reach = goal([]), []
-            while d.to == "goal" and not self._reachable(d, grasp) and len(out_of_reach) < REACH_TRIES:
+            reached = self._reachable(d, grasp)
+            while d.to == "goal" and not reached and len(out_of_reach) < REACH_TRIES:
                 out_of_reach.append(d.turn)  # the next best turn, as after a place that failed
                 d = goal(out_of_reach)
+                reached = self._reachable(d, grasp)
             goal_taken = d.to != "goal"
-            # The goal was out of reach twice, or at every turn the arm model tried: a buffer.
-            if d.to == "goal" and (self._tries == 3 or not self._reachable(d, grasp)):
-                d = buffer()
-            elif d.to == "buffer" and not self._reachable(d, grasp):
+            # Out of reach (at every turn the arm model tried), or the goal failed twice: a buffer.
+            if not reached or (d.to == "goal" and self._tries == 3):
                 d = buffer()
             if d.to == "goal":  # should this one fail too (out of reach), the next try turns otherwise
                 self._failed_turns.append(d.turn)
