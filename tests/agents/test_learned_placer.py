@@ -111,6 +111,38 @@ def test_an_unpaired_piece_that_lifted_a_paired_one_goes_to_that_goal(monkeypatc
     assert np.array_equal(view.mask, (scene.current == 1) | (scene.current == 2))  # one template
 
 
+def test_an_unpaired_piece_goes_to_a_buffer_when_a_paired_one_may_have_come_up(monkeypatch):
+    """Rot episode 89: the shaft paired with the goal showed too little past the hand to adopt its
+    goal, but all of what showed was gone: not the bin (it cannot be undone), a buffer."""
+    scene = _scene()
+    scene.current[100:110, 100:200] = 2  # 1 000 cells
+    scene.height[scene.current == 2] = 0.02
+    placer = _placer(scene)
+    obs = _obs()
+    placer.observe_grasp(obs, 1, Action("grasp", 0.45, -0.05, math.pi / 2))
+    after = scene.height.copy()
+    after[(scene.current == 1) | (scene.current == 2)] = 0.0
+    after[96:114, 80:195] = 0.35  # the hand and the held shaft hide all of 2 but 50 cells
+    monkeypatch.setattr(placer_module, "project_heightmap", lambda *a, **k: (scene.color, after))
+    placer._adopt_lifted(obs)
+    assert placer.last_lifted == [] and not placer._matched and placer._maybe
+    assert placer.plan(obs).primitive == "place"  # a buffer
+
+
+def test_an_unpaired_object_that_lifted_nothing_paired_still_goes_to_the_bin(monkeypatch):
+    scene = _scene()
+    placer = _placer(scene)
+    obs = _obs()
+    placer.observe_grasp(obs, 1, Action("grasp", 0.45, -0.05, math.pi / 2))
+    after = scene.height.copy()
+    after[scene.current == 1] = 0.0  # it came up alone; 2 stands where it stood
+    after[96:114, 80:100] = 0.35
+    monkeypatch.setattr(placer_module, "project_heightmap", lambda *a, **k: (scene.color, after))
+    placer._adopt_lifted(obs)
+    assert not placer._matched and not placer._maybe
+    assert placer.plan(obs).primitive == "place_in_bin"
+
+
 def _lift_leaves(monkeypatch, scene, placer, stays: np.ndarray) -> None:
     """The table after the grasp of instance 2: emptied but for ``stays``, the hand over (100, 120)."""
     after = np.where(stays, scene.height, 0.0).astype(np.float32)

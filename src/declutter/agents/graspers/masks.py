@@ -107,13 +107,21 @@ class MaskSource(ABC):
         return False
 
     def lifted_with(
-        self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float, grasp_xy=None
+        self,
+        obs: Observation,
+        obj,
+        gone: np.ndarray,
+        seen: np.ndarray,
+        share: float,
+        grasp_xy=None,
+        judge_cells: int = HIDDEN_JUDGE_CELLS,
     ) -> list:
         """Other objects of the grasp-time frame with at least ``share`` of their ``seen``
         cells in ``gone`` (heightmap cells emptied by the grasp): pieces of the object in the
         hand that the segmentation split off. Empty where objects are bodies, not instances.
-        An instance with less than ``share``² of its cells in view is not judged, nor, given
-        the grasp point ``grasp_xy``, one that comes no nearer to it than ``LIFT_REACH_M``."""
+        An instance with less than ``share``² of its cells in view is judged on what shows if
+        ``judge_cells`` show (``HIDDEN_JUDGE_CELLS``); given the grasp point ``grasp_xy``, one
+        that comes no nearer to it than ``LIFT_REACH_M`` is not judged."""
         return []
 
 
@@ -182,7 +190,14 @@ class SequencerInstanceMasks(MaskSource):
         return scene is not None and scene.may_be_target(obj)
 
     def lifted_with(
-        self, obs: Observation, obj, gone: np.ndarray, seen: np.ndarray, share: float, grasp_xy=None
+        self,
+        obs: Observation,
+        obj,
+        gone: np.ndarray,
+        seen: np.ndarray,
+        share: float,
+        grasp_xy=None,
+        judge_cells: int = HIDDEN_JUDGE_CELLS,
     ) -> list:
         scene = self.sequencer.last_scene
         if scene is None or scene.current.shape != gone.shape:
@@ -197,7 +212,7 @@ class SequencerInstanceMasks(MaskSource):
         def judge(i, cells) -> float:
             """Cells that must show for a mostly hidden instance to be judged on what shows."""
             piece = goal is not None and scene.match.get(int(i)) == goal
-            return min(HIDDEN_JUDGE_CELLS, HIDDEN_JUDGE_PIECE_SHARE * cells.sum()) if piece else HIDDEN_JUDGE_CELLS
+            return min(judge_cells, HIDDEN_JUDGE_PIECE_SHARE * cells.sum()) if piece else judge_cells
 
         out = []
         for i in np.unique(scene.current):

@@ -46,6 +46,12 @@ LEFT_GROW_CELLS = 2  # the rim of what stayed goes with it
 # standing, the rim of a spoon set 2 cm off its goal covered 53 of its goal's cells, the goal
 # was taken, and the spoon went to a buffer instead of back onto it (rot episode 79, twice).
 HELD_RIM_CELLS = 3
+# An unpaired object goes to a buffer, not the bin, when a paired instance may have come up with
+# it: this much of it shows past the hand, all but emptied. Binned, a screwdriver handle the
+# segmenter cut off its shaft (117 cells, paired with nothing) took the screwdriver with it: the
+# shaft, paired with its goal, showed 84 of its 696 cells, every one emptied, short of the 100
+# that adopt its goal (rot episode 89). Set down, the object is seen whole at the next look.
+SUSPECT_JUDGE_CELLS = 40  # 1.6 cm²
 SAME_GOAL_SHARE = 0.5  # a lifted instance whose goal footprint is this much the held one's is a piece of it
 REACH_TRIES = 4  # places the arm model finds out of reach, each ruled out, before another kind is tried
 DEFAULT_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "place"
@@ -262,6 +268,11 @@ class LearnedPlacer(Placer):
                 mask = view.mask | self.masks.view(obs, j, ws).mask
                 self._grasp = (TargetView(view.color, view.height, mask), grasp)
                 return
+        if not self._maybe:  # the bin cannot be undone: a buffer on weaker evidence
+            suspects = self.masks.lifted_with(
+                obs, self._obj, gone, seen, LIFTED_SHARE, (grasp.x, grasp.y), judge_cells=SUSPECT_JUDGE_CELLS
+            )
+            self._maybe = any(self.masks.goal_region(obs, j, ws) is not None for j in suspects)
 
     def _note_lifted(self, obs: Observation, gone: np.ndarray, seen: np.ndarray) -> list:
         """The other instances that came up with the grasped one (``lifted_with``), and their
