@@ -63,6 +63,14 @@ def test_the_successor_is_the_same_footprint_then_the_goal_then_the_nearest():
     assert inherit(now, 0.0) == {(7, 6): 1.4}
 
 
+def test_a_knocked_object_is_no_speck_nearer_its_old_place():
+    # rot-swap episode 56: the knocked can (64 cells before, 60 lying) is farther than a 4-cell
+    # sliver that appeared beside where it stood; the sliver is no successor.
+    now = grid((5, (15, 5, 6, 10)), (9, (5, 14, 2, 2)), (6, (40, 40, 8, 8)))
+    assert inherit(now, 0.7) == {(7, 5): 1.4}
+    assert inherit(grid((9, (5, 14, 2, 2)), (6, (40, 40, 8, 8))), 0.7) == {}  # the sliver alone
+
+
 def test_an_object_merged_where_it_lay_with_a_newcomer_passes_nothing_on():
     # rot episode 23: a plum placed beside the spoon merged with it into one larger instance.
     goal = grid((7, (5, 50, 8, 8)), (8, (3, 13, 12, 8)))  # goal 8: where the plum was put

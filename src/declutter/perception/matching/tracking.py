@@ -22,6 +22,11 @@ class TrackingConfig:
     # 0.5 in the traces (a spoon: 1.28, 1.76, 1.39, 1.81).
     drop: float = 0.5
     radius_cells: int = 60  # 12 cm on the 2 mm grid: where a knocked object is looked for
+    # A knocked object is no speck: its successor there has at least this share of its cells.
+    # A soup can (1 027 cells) knocked onto its side (1 625) passed its goal to a 69-cell
+    # sliver at the workspace's edge, nearer its old place; the can, unpaired, went to the bin
+    # (rot-swap episode 56).
+    knocked_min_share: float = 0.3
     on_goal_share: float = 0.5  # share of a new instance on the goal: the object put there
     # An object with this share of its footprint inside one instance now, less than this share of
     # which lies on its footprint and the rest mostly on another goal, has not moved: the segmenter
@@ -223,11 +228,16 @@ def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int |
     share, i = max(shares)
     if share >= cfg.on_goal_share:
         return i
+    was = np.argwhere(before == j)
     # A new instance mostly on another goal is that goal's object, put there: a soup can set
     # on its goal beside the screwdriver, merged with part of it, took the screwdriver's goal
     # as its nearest new instance, and the screwdriver was never moved (rot episode 72).
-    free = [i for i in new if not _on_another_goal(labels == i, g, goal_labels, cfg.on_goal_share)]
-    was = np.argwhere(before == j)
+    free = [
+        i
+        for i in new
+        if not _on_another_goal(labels == i, g, goal_labels, cfg.on_goal_share)
+        and (labels == i).sum() >= cfg.knocked_min_share * len(was)
+    ]
     if len(was) and free:
         centre = was.mean(axis=0)
         dist = [(float(np.hypot(*(np.argwhere(labels == i).mean(axis=0) - centre))), i) for i in free]
