@@ -2,8 +2,8 @@
 
 Every executed primitive with its outcome and the agent's note, every object it moved (pose,
 workspace, bin, tilt), and for graph sequencers what was perceived before each grasp or push
-(pairs, placed set, unfilled goals). The simulator's poses are read for the printout only;
-the agent sees what it always sees.
+(pairs with each instance's centre and grid cells, placed set, unfilled goals). The
+simulator's poses are read for the printout only; the agent sees what it always sees.
 
     python tools/trace_episode.py --setting rot --episode 8 [--agent learned] [--grasper learned]
 """
@@ -77,8 +77,9 @@ def main() -> None:
             ws = agent.sequencer.cfg.workspace
 
             def at(labels, i):
-                r, c = np.argwhere(labels == i).mean(0)
-                return "({:.2f}, {:.2f})".format(*ws.to_world(r, c))
+                cells = np.argwhere(labels == i)
+                r, c = cells.mean(0)
+                return "({:.2f}, {:.2f}) {}".format(*ws.to_world(r, c), len(cells))
 
             pairs = {i: (g, at(scene.current, i)) for i, g in scene.match.items()}
             unfilled = [(g, at(scene.goal, g)) for g in scene.unfilled]

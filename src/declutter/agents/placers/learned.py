@@ -243,11 +243,14 @@ class LearnedPlacer(Placer):
         """(gone, seen): heightmap cells the grasp emptied, and the cells that can tell (one
         projection, ~35 ms). The hand holds the object over the grasp point now, and the arm
         hides cells from the camera: neither tells anything (the arm hid a screwdriver 30 cm
-        from the grasp)."""
+        from the grasp). Nor does a cell that stood no higher than ``LIFTED_DROP_M`` before:
+        it cannot be emptied. An instance's mask reaches onto the table around it, and those
+        cells made a lying soup can that came up whole read as 72 % emptied, not lifted, and
+        the piece of it that was grasped went to the bin (rot-sel episode 87)."""
         view, _ = self._grasp
         ws = self.policy.workspace
         _, now = project_heightmap(obs.rgb, obs.depth, obs.intrinsics, obs.extrinsics, ws, unseen_height=np.nan)
-        seen = np.isfinite(now) & (now < view.height + HAND_ABOVE_M)
+        seen = np.isfinite(now) & (now < view.height + HAND_ABOVE_M) & (view.height > LIFTED_DROP_M)
         return view.height - now > LIFTED_DROP_M, seen
 
     def _adopt_lifted(self, obs: Observation) -> None:
