@@ -242,3 +242,15 @@ def test_pieces_of_one_object_carried_together_are_no_other_object_when_tracking
     assert reidentified([5, 6], [3, 4], appearance, 0.8) == {5: 3, 6: 4}
     assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, CFG, appearance) == {}
     assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, by_look, appearance) == {}
+
+
+def test_a_non_target_lying_still_does_not_hide_the_loss_when_tracking_by_look():
+    # rot-swap-sel episode 39: the can (0, goal 7) was knocked onto its side; the foam brick (1),
+    # a non-target that has not moved, looks like goal 7 within the drop of the can's claim.
+    before = grid((0, (5, 5, 8, 8)), (1, (40, 40, 8, 8)))
+    now = grid((6, (15, 5, 6, 10)), (3, (40, 40, 8, 8)))
+    paired, claims, looks = {0: 7, 1: None}, {0: 1.4}, {7: {3: 1.1, 6: -0.3}}
+    by_look = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=0.8)
+    assert inherited_pairings(now, before, paired, claims, looks, GOAL, 0.5, by_look) == {(7, 6): 1.4}
+    old = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=0.8, still_unpaired_are_others=False)
+    assert inherited_pairings(now, before, paired, claims, looks, GOAL, 0.5, old) == {}

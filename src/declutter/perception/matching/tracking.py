@@ -49,6 +49,14 @@ class TrackingConfig:
     # rot-sel and rot-swap-sel the same; rot-swap-clutter-sel 15 against 16 (with the buffers'
     # blind-spot rule; episode 23 lost after an 8 mm buffer shift, traced). On since session 23.
     same_look: float | None = 0.8
+    # Unmoved instances paired with no goal last frame are no lost object's either (with
+    # ``same_look``, like unmoved ones paired with another goal): judged no goal's object while
+    # the lost one lay elsewhere, they are not it now. Knocked onto its side by the place of a
+    # plum beside it, a soup can no longer looked like its goal, but a foam brick, a
+    # non-target lying still, did enough for the goal to "still see" its object: the lying can
+    # inherited nothing, the brick took the goal and the can went to the bin (rot-swap-sel
+    # episode 39).
+    still_unpaired_are_others: bool = True
     # The robot knows where it set an object down: an object carried and placed passes its
     # pairing to the new instance nearest the place point, within this many cells, before the
     # rules for objects that moved by themselves. By those, a screwdriver set on its goal that
@@ -136,7 +144,8 @@ def inherited_pairings(
         # a screwdriver in two, both pieces paired with g and carried together) is no other.
         others = {i for i, k in known.items() if k != j and paired.get(k) != g}
         if cfg.same_look is not None:  # and unmoved ones paired with another goal (a copy of j's model)
-            others |= {i for i, k in still if paired.get(k) not in (None, g)}
+            no_goal = (g,) if cfg.still_unpaired_are_others else (None, g)
+            others |= {i for i, k in still if paired.get(k) not in no_goal}
         itself = [i for i, k in known.items() if k == j]
         # Set down by the robot: what lies there is it, however much something else looks like
         # its goal or like it now. In episode 10 the screwdriver's instance had held the plum
