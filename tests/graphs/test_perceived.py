@@ -131,6 +131,22 @@ def test_an_object_near_a_settled_goal_counts_as_placed():
     assert placed(current, goal, {0: 3}, WS, settled=frozenset({3})) == set()
 
 
+def test_pieces_of_one_object_on_their_goal_are_placed_together():
+    # rot episode 97: a spoon on its goal, cut in two; its handle lies mostly outside the goal's
+    # footprint (the goal image cut the spoon at the workspace's edge).
+    from declutter.graphs.perceived import placed
+
+    goal = np.full((256, 256), -1, np.int32)
+    goal[100:108, 100:160] = 1
+    current = np.full((256, 256), -1, np.int32)
+    current[100:108, 100:140] = 0  # the bowl, on the goal
+    current[100:108, 140:170] = 6  # the handle, a third of it past the goal
+    assert placed(current, goal, {0: 1, 6: 1}, WS) == {0, 6}
+    current[100:108, 140:170] = -1
+    current[150:158, 140:170] = 6  # elsewhere: not together on the goal
+    assert placed(current, goal, {0: 1, 6: 1}, WS) == {0}
+
+
 def test_goal_fragments_join_the_instance_they_touch_or_go_and_small_objects_stay():
     from declutter.graphs.perceived import absorb_goal_fragments, goal_fragments
 

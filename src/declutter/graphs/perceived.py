@@ -354,12 +354,21 @@ def placed(
     """The paired current instances that sit at their goal (see ``at_goal``), or near a
     ``settled`` one."""
     shared = {g for g in match.values() if g is not None and list(match.values()).count(g) > 1}
+    # Pieces of one object paired with one goal sit there together: a spoon set on its goal at
+    # the workspace's corner, cut in two, had its handle half outside the goal footprint; that
+    # half was "moved" to the goal by its own template, which set the spoon 6 cm off it, off
+    # the workspace (rot episode 97).
+    together = {g for g in shared if at_goal(np.isin(current, [i for i, h in match.items() if h == g]), goal == g, ws)}
     out = set()
     for i, g in match.items():
         if g is None:
             continue
         mine, theirs = current == i, goal == g
-        if at_goal(mine, theirs, ws, shared=g in shared) or (g in settled and near_goal(mine, theirs, ws)):
+        if (
+            g in together
+            or at_goal(mine, theirs, ws, shared=g in shared)
+            or (g in settled and near_goal(mine, theirs, ws))
+        ):
             out.add(i)
     return out
 
