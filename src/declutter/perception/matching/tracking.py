@@ -143,9 +143,9 @@ def inherited_pairings(
         # New instances that are other objects; a piece of the same object (the segmenter cut
         # a screwdriver in two, both pieces paired with g and carried together) is no other.
         others = {i for i, k in known.items() if k != j and paired.get(k) != g}
-        if cfg.same_look is not None:  # and unmoved ones paired with another goal (a copy of j's model)
-            no_goal = (g,) if cfg.still_unpaired_are_others else (None, g)
-            others |= {i for i, k in still if paired.get(k) not in no_goal}
+        if cfg.same_look is not None:  # and unmoved ones paired with another goal (a copy of j's model) or none
+            could_be_j = (g,) if cfg.still_unpaired_are_others else (None, g)
+            others |= {i for i, k in still if paired.get(k) not in could_be_j}
         itself = [i for i, k in known.items() if k == j]
         # Set down by the robot: what lies there is it, however much something else looks like
         # its goal or like it now. In episode 10 the screwdriver's instance had held the plum
