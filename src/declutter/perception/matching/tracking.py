@@ -111,9 +111,10 @@ def inherited_pairings(
     An object whose goal now sees nothing within ``cfg.drop`` of its claim (its partners on a
     goal the segmenter merged, still where they lay, aside) passes the claim on to its
     successor: the instance on the same footprint (it lies where it lay, looking otherwise),
-    else a new instance on the goal (the robot put it there), else the nearest new one within
-    ``cfg.radius_cells`` that lies on no other goal (knocked), else the only new instance if
-    it was the only one to go (carried to a buffer). An object merged where it lay with one
+    else a new instance on the goal (the robot put it there), else, of the new ones that lie on
+    no other goal and hold ``cfg.knocked_min_share`` of its cells, the nearest within
+    ``cfg.radius_cells`` (knocked), else the only one if it was the only object to go
+    (carried to a buffer). An object merged where it lay with one
     put on its goal beside it (``cfg.merged_share``) passes nothing on.
 
     ``appearance``: {(instance now, instance before): descriptor score}; with
