@@ -3,7 +3,13 @@
 import numpy as np
 
 from declutter.perception.matching.crops import TopDownScene
-from declutter.perception.matching.extents import extent_mismatch, extent_penalties, sorted_extents
+from declutter.perception.matching.extents import (
+    extent_mismatch,
+    extent_penalties,
+    heightmap_volume,
+    sorted_extents,
+    volume_penalties,
+)
 from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
 
 N = 160  # 2 mm cells: 32 cm
@@ -108,3 +114,37 @@ def test_a_tiny_instance_beside_a_long_one_costs_nothing():
     current = _scene([(1, _disc((40, 40), 0.0019), 0.02)])  # no extents (under MIN_CELLS)
     pen = extent_penalties(goal, [0], current, [1], 2.0, 0.2, 0.5, 0.6, max_elongation=2.2)
     assert pen[0, 0] == 0.0
+
+
+VOLUME = dict(weight=2.0, tolerance=2.5, cap=1.5, max_elongation=2.5)
+
+
+def test_a_plum_loses_a_soup_cans_goal_by_volume_and_the_can_lying_does_not():
+    goal = _scene([(0, _disc((40, 40), 0.033), 0.10)])
+    current = _scene([(3, _rect((100, 100), 0.10, 0.066, 0.2), 0.066), (4, _disc((40, 120), 0.025), 0.05)])
+    ratio = heightmap_volume(current, 4) / heightmap_volume(goal, 0)
+    assert 0.25 < ratio < 0.32  # (2.5 / 3.3)^2 / 2
+    pen = volume_penalties(goal, [0], current, [3, 4], **VOLUME)
+    assert pen[0, 0] == 0.0  # the lying can: 1.3 times (a flat top over its curve)
+    assert np.isclose(pen[0, 1], 2.0 * (np.log(1 / ratio) - np.log(2.5)), atol=1e-4)
+    assert volume_penalties(current, [4], goal, [0], **VOLUME)[0, 0] == pen[0, 1]  # larger: the same
+    assert not volume_penalties(goal, [0], current, [3, 4], 0.0, 2.5, 1.5, 2.5).any()  # weight 0: off
+    assert volume_penalties(goal, [0], _scene([(5, _disc((40, 40), 0.005), 0.01)]), [5], **VOLUME)[0, 0] == 1.5
+
+
+def test_a_piece_of_a_long_object_may_hold_less_volume_but_not_more():
+    spoon = _scene([(0, _rect((80, 80), 0.16, 0.04, 0.0), 0.02)])
+    piece = _scene([(1, _disc((40, 40), 0.012), 0.02)])  # the bowl, cut off: a sixth of it
+    assert volume_penalties(spoon, [0], piece, [1], **VOLUME)[0, 0] == 0.0
+    box = _scene([(2, _rect((40, 40), 0.075, 0.05, 0.0), 0.10)])  # 3 times the spoon
+    assert volume_penalties(spoon, [0], box, [2], **VOLUME)[0, 0] > 0.0
+
+
+def test_the_matcher_adds_the_volume_penalty_when_its_config_asks():
+    goal = _scene([(0, _disc((40, 40), 0.033), 0.10)])
+    current = _scene([(4, _disc((40, 120), 0.025), 0.05)])
+    matcher = LearnedMatcher.__new__(LearnedMatcher)
+    matcher.cfg = MatcherConfig(volume_weight=2.0)
+    with_volume = matcher._extent_penalties(goal, [0], current, [4])[0, 0]
+    matcher.cfg = MatcherConfig(volume_weight=2.0, extent_weight=2.0)
+    assert with_volume > 0.0 and np.isclose(matcher._extent_penalties(goal, [0], current, [4])[0, 0], with_volume + 0.6)

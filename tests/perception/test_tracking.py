@@ -71,6 +71,23 @@ def test_a_knocked_object_is_no_speck_nearer_its_old_place():
     assert inherit(grid((9, (5, 14, 2, 2)), (6, (40, 40, 8, 8))), 0.7) == {}  # the sliver alone
 
 
+def test_of_the_new_instances_near_a_knocked_object_the_one_of_its_volume_succeeds_it():
+    # rot-clutter-sel episode 1: a push knocked a placed can onto its side, farther away than
+    # a plum it uncovered beside the can's old place.
+    now = grid((6, (14, 5, 5, 5)), (5, (25, 5, 6, 10)), (8, (40, 40, 8, 8)))
+    height = {"before": np.where(BEFORE == 0, 0.10, np.where(BEFORE == 1, 0.05, 0.0))}
+    height["now"] = np.select([now == 6, now == 5, now == 8], [0.05, 0.066, 0.05], 0.0)
+    heights = (height["now"], height["before"])
+    args = ({0: 7, 1: None}, {0: 1.4}, {7: {99: 0.0}}, GOAL, 0.5)
+    assert inherited_pairings(now, BEFORE, *args, CFG) == {(7, 6): 1.4}  # no heights: the nearer
+    assert inherited_pairings(now, BEFORE, *args, CFG, heights=heights) == {(7, 5): 1.4}  # the can
+    off = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None, knocked_volume_ratio=None)
+    assert inherited_pairings(now, BEFORE, *args, off, heights=heights) == {(7, 6): 1.4}
+    # Nothing near of its volume: the nearer, as before.
+    alone = np.where(now == 5, 0.01, heights[0])
+    assert inherited_pairings(now, BEFORE, *args, CFG, heights=(alone, heights[1])) == {(7, 6): 1.4}
+
+
 def test_an_object_merged_where_it_lay_with_a_newcomer_passes_nothing_on():
     # rot episode 23: a plum placed beside the spoon merged with it into one larger instance.
     goal = grid((7, (5, 50, 8, 8)), (8, (3, 13, 12, 8)))  # goal 8: where the plum was put

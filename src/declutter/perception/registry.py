@@ -15,7 +15,8 @@ SEGMENTERS = ("learned", "learned-v2", "learned-network", "geometric", "oracle")
 # ``learned-flip``: the learned matcher whose turn estimate also checks the half turn with the
 # overlay shifted (``MatcherConfig.half_turn_shift_cells``), which ``learned-v2``'s fuller masks
 # of long objects need (README, "Perception figures").
-LEARNED_MATCHERS = ("learned", "learned-flip")
+# ``learned-volume``: the learned matcher with the volume penalty (``MatcherConfig.volume_weight``).
+LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume")
 MATCHERS = (*LEARNED_MATCHERS, "oracle")
 
 
@@ -42,7 +43,10 @@ def make_matcher(name: str, weights: str | Path | None = None) -> Matcher:
     if name in LEARNED_MATCHERS:
         from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
 
-        config = MatcherConfig(half_turn_shift_cells=15) if name == "learned-flip" else None
+        config = {
+            "learned-flip": MatcherConfig(half_turn_shift_cells=15),
+            "learned-volume": MatcherConfig(volume_weight=2.0),
+        }.get(name)
         return LearnedMatcher(weights, config=config)
     if name == "oracle":
         from declutter.perception.oracle import OracleMatcher

@@ -80,3 +80,50 @@ def extent_penalties(
             m = extent_mismatch(a[:2], b[:2]) if piece and a is not None and b is not None else extent_mismatch(a, b)
             out[r, k] = min(cap, weight * max(0.0, m - tolerance))
     return out
+
+
+def volume_under(height: np.ndarray, cells) -> float:
+    """Volume under the top surface of ``cells`` (a mask or an index), in metres x cells: one
+    grid's volumes compare, and tipping hardly changes an object's."""
+    return float(np.clip(height[cells], 0.0, None).sum())
+
+
+def heightmap_volume(scene: TopDownScene, i: int) -> float:
+    cells = scene.instance_cells(i)
+    return volume_under(scene.height, (cells[:, 0], cells[:, 1]))
+
+
+def volume_penalties(
+    goal: TopDownScene,
+    g_ids: list[int],
+    current: TopDownScene,
+    c_ids: list[int],
+    weight: float,
+    tolerance: float,
+    cap: float,
+    max_elongation: float,
+    top_share: float = 0.5,
+) -> np.ndarray:
+    """(goals, instances) ``min(cap, weight * max(0, |log volume ratio| - log tolerance))``.
+
+    Tipping changes a footprint, hardly the volume under the top surface (a soup can: within
+    5 % standing or lying), and no look makes a plum (a fifth of a can's volume) a soup can.
+    A pair with a long object in it (:func:`elongated`) is not penalised for a smaller
+    current volume: the segmenter cuts spoons and screwdrivers in pieces."""
+    out = np.zeros((len(g_ids), len(c_ids)), dtype=np.float32)
+    if not weight or not len(g_ids) or not len(c_ids):
+        return out
+    vg = [heightmap_volume(goal, g) for g in g_ids]
+    vc = [heightmap_volume(current, i) for i in c_ids]
+    long_g = [elongated(sorted_extents(goal, g, top_share), max_elongation) for g in g_ids]
+    long_c = [elongated(sorted_extents(current, i, top_share), max_elongation) for i in c_ids]
+    slack = float(np.log(tolerance))
+    for r in range(len(g_ids)):
+        for k in range(len(c_ids)):
+            if vg[r] <= 0 or vc[k] <= 0:
+                continue
+            m = float(np.log(vc[k] / vg[r]))
+            if m < 0 and (long_g[r] or long_c[k]):
+                continue
+            out[r, k] = min(cap, weight * max(0.0, abs(m) - slack))
+    return out

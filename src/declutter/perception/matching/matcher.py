@@ -22,7 +22,7 @@ from scipy.optimize import linear_sum_assignment
 from declutter.agents.base import Observation
 from declutter.perception.base import Matcher
 from declutter.perception.matching.crops import TopDownScene, object_crop, top_down
-from declutter.perception.matching.extents import extent_penalties
+from declutter.perception.matching.extents import extent_penalties, volume_penalties
 from declutter.perception.matching.modeling import MatchNet
 from declutter.perception.matching.rotation import estimate_rotation
 from declutter.perception.matching.tracking import TrackingConfig, inherited_pairings, overlaps
@@ -66,6 +66,18 @@ class MatcherConfig:
     # against 3); rot-sel 30 against 30; rot-swap-clutter-sel 4 of the first 9 against 6
     # (results/learned-experiments/s22-extent-pieces/).
     extent_max_elongation: float = float("inf")
+    # Volumes under the top surface (``extents.volume_penalties``): a pairing whose volumes
+    # differ by more than ``volume_tolerance`` times loses ``volume_weight`` per unit of log
+    # ratio beyond it, at most ``volume_cap`` (a smaller current volume is no fault where
+    # either is longer than ``volume_max_elongation`` times its middle extent: pieces). On 60
+    # test rot-clutter-sel scenes (learned segmenter), the 374 true pairs' ratios ran from 0.28
+    # (a screwdriver piece) to 2.15, 1 % below 0.51, no compact object below 0.48; 20 of the
+    # matcher's 42 wrong pairs lay beyond 2.5 times (a plum on a soup can's goal: 0.18-0.24).
+    # The ``learned-volume`` matcher turns it on.
+    volume_weight: float = 0.0
+    volume_tolerance: float = 2.5
+    volume_cap: float = 1.5
+    volume_max_elongation: float = 2.5
     # A goal instance this much larger than what is paired with it may be two touching objects
     # the segmenter merged: a current object left over pairs with it too, if it fits in the
     # rest (``merge_room`` of its own area) and is this similar (well above ``min_similarity``).
@@ -100,6 +112,7 @@ class LearnedMatcher(Matcher):
         self.last: dict = {}
         # The last frame's (goal key, top-down labels, pairing, {paired instance: its similarity to its goal}).
         self._previous: tuple | None = None
+        self._previous_height: np.ndarray | None = None  # the last pairing's top-down heights
         self._previous_looks: dict[int, np.ndarray] = {}  # the last pairing's descriptors (same_look)
         self._looks_now: dict[int, np.ndarray] = {}
         self._inherited: dict[tuple[int, int], float] = {}  # this frame's (goal, instance): similarity passed on
@@ -108,6 +121,7 @@ class LearnedMatcher(Matcher):
     def reset(self, ground_truth=None) -> None:
         self._goal = (None, None, None)
         self._previous = None
+        self._previous_height = None
         self._previous_looks, self._looks_now = {}, {}
         self._inherited = {}
         self._carried = {}
@@ -132,6 +146,8 @@ class LearnedMatcher(Matcher):
             if look is not None:
                 claims[i] = look
         self._previous = (self._goal[0], labels.copy(), dict(match), claims)
+        cur = self.last.get("current")
+        self._previous_height = cur.height.copy() if cur is not None and cur.height.shape == labels.shape else None
         self._previous_looks = self._descriptors(labels)
         self._carried = {}
 
@@ -199,6 +215,7 @@ class LearnedMatcher(Matcher):
             self.cfg.tracking,
             self._appearance(),
             self._carried,
+            None if self._previous_height is None else (cur.height, self._previous_height),
         )
         col, row = {i: k for k, i in enumerate(c_ids)}, {g: r for r, g in enumerate(g_ids)}
         for (g, i), look in found.items():
@@ -257,8 +274,12 @@ class LearnedMatcher(Matcher):
         return out
 
     def _extent_penalties(self, goal_scene, g_ids, cur, c_ids) -> np.ndarray:
+        """Size cues no resting pose changes: sorted extents and volume."""
         c = self.cfg
-        return extent_penalties(
+        volume = volume_penalties(
+            goal_scene, g_ids, cur, c_ids, c.volume_weight, c.volume_tolerance, c.volume_cap, c.volume_max_elongation
+        )
+        return volume + extent_penalties(
             goal_scene,
             g_ids,
             cur,

@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from declutter.perception.matching.extents import volume_under
+
 
 @dataclass(frozen=True)
 class TrackingConfig:
@@ -27,6 +29,14 @@ class TrackingConfig:
     # sliver at the workspace's edge, nearer its old place; the can, unpaired, went to the bin
     # (rot-swap episode 56).
     knocked_min_share: float = 0.3
+    # Tipping changes an object's footprint but hardly the volume under its top surface (a
+    # soup can: about 400 cm3 standing, 390 lying): of the knocked object's candidate
+    # successors, the nearest whose heightmap volume lies within this factor of the lost
+    # object's is it, if any does; else the nearest. A push knocked a placed soup can (987
+    # cells, about 390 cm3) onto its side 11 cm away; a plum (463 cells, about 55 cm3) that the
+    # push had uncovered 4 cm from the can's old place took its goal as the nearest new
+    # instance, and the lying can went to the bin (rot-clutter-sel episode 1). None: off.
+    knocked_volume_ratio: float | None = 2.5
     on_goal_share: float = 0.5  # share of a new instance on the goal: the object put there
     # An object with this share of its footprint inside one instance now, less than this share of
     # which lies on its footprint and the rest mostly on another goal, has not moved: the segmenter
@@ -101,6 +111,7 @@ def inherited_pairings(
     cfg: TrackingConfig,
     appearance: dict[tuple[int, int], float] | None = None,
     carried: dict[int, tuple[int, int]] | None = None,
+    heights: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[tuple[int, int], float]:
     """{(goal, instance now): similarity} for goals that lost sight of an object of theirs.
 
@@ -128,6 +139,9 @@ def inherited_pairings(
     down there since; its successor is the new instance nearest that cell
     (``cfg.carried_radius_cells``), whatever its goal sees now and whatever was re-identified
     as it by look.
+
+    ``heights``: (now, before) top-down heights above the table (m) on the grid of ``labels``;
+    with ``cfg.knocked_volume_ratio`` they tell a knocked object's successor by its volume.
     """
     iou = overlaps(labels, before)
     merged = _merged_into(labels, before, cfg.merged_share)
@@ -170,7 +184,7 @@ def inherited_pairings(
         else:
             left_new = [i for i in new if i not in others]
             left_gone = [k for k in gone if k == j or k not in known.values()]
-            succ = _moved_successor(labels, before, j, g, left_new, left_gone, goal_labels, cfg)
+            succ = _moved_successor(labels, before, j, g, left_new, left_gone, goal_labels, cfg, heights)
         if succ is not None:
             out[(g, succ)] = max(out.get((g, succ), -np.inf), claims[j])
     return out
@@ -230,7 +244,13 @@ def _carried_successor(labels, j, new, others, carried, cfg) -> int | None:
     return nearest_instance(labels, [i for i in new if i not in others], carried[j], cfg.carried_radius_cells)
 
 
-def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int | None:
+def _same_volume(heights, labels, before, i: int, j: int, ratio: float) -> bool:
+    """Whether instance ``i`` now holds within ``ratio`` of the volume ``j`` held before."""
+    now, was = volume_under(heights[0], labels == i), volume_under(heights[1], before == j)
+    return was > 0 and now > 0 and max(now / was, was / now) <= ratio
+
+
+def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg, heights=None) -> int | None:
     if not new:
         return None
     on_goal = goal_labels == g
@@ -250,8 +270,11 @@ def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg) -> int |
     ]
     if len(was) and free:
         centre = was.mean(axis=0)
-        dist = [(float(np.hypot(*(np.argwhere(labels == i).mean(axis=0) - centre))), i) for i in free]
-        d, i = min(dist)
-        if d <= cfg.radius_cells:
-            return i
+        dist = sorted((float(np.hypot(*(np.argwhere(labels == i).mean(axis=0) - centre))), i) for i in free)
+        near = [i for d, i in dist if d <= cfg.radius_cells]
+        if near and heights is not None and cfg.knocked_volume_ratio is not None:
+            alike = [i for i in near if _same_volume(heights, labels, before, i, j, cfg.knocked_volume_ratio)]
+            near = alike or near
+        if near:
+            return near[0]
     return free[0] if len(new) == 1 and free and gone == [j] else None
