@@ -85,7 +85,7 @@ def test_learned_v2_loads_its_own_weights():
     assert any(not torch.equal(w1[k], w2[k]) for k in w1 if w1[k].is_floating_point())
 
 
-def test_the_flip_matcher_differs_only_in_its_half_turn_check():
+def test_the_flip_and_volume_matchers_differ_only_in_their_own_setting():
     from dataclasses import replace
 
     from declutter.perception.registry import make_matcher
@@ -93,6 +93,8 @@ def test_the_flip_matcher_differs_only_in_its_half_turn_check():
     plain, flip = make_matcher("learned"), make_matcher("learned-flip")
     assert plain.cfg.half_turn_shift_cells == 0 and flip.cfg.half_turn_shift_cells > 0
     assert replace(flip.cfg, half_turn_shift_cells=0) == plain.cfg
+    volume = make_matcher("learned-volume")
+    assert volume.cfg.volume_weight > 0 and replace(volume.cfg, volume_weight=plain.cfg.volume_weight) == plain.cfg
     with pytest.raises(ValueError, match="unknown matcher"):
         make_matcher("learned-flop")
 
