@@ -94,7 +94,8 @@ def test_the_flip_and_volume_matchers_differ_only_in_their_own_setting():
     assert plain.cfg.half_turn_shift_cells == 0 and flip.cfg.half_turn_shift_cells > 0
     assert replace(flip.cfg, half_turn_shift_cells=0) == plain.cfg
     volume = make_matcher("learned-volume")
-    assert volume.cfg.volume_weight > 0 and replace(volume.cfg, volume_weight=plain.cfg.volume_weight) == plain.cfg
+    assert volume.cfg.volume_weight > 0 and volume.cfg.tracking.volume_ratio is not None
+    assert replace(volume.cfg, volume_weight=0.0, tracking=plain.cfg.tracking) == plain.cfg
     with pytest.raises(ValueError, match="unknown matcher"):
         make_matcher("learned-flop")
 

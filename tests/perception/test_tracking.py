@@ -79,13 +79,14 @@ def test_of_the_new_instances_near_a_knocked_object_the_one_of_its_volume_succee
     height["now"] = np.select([now == 6, now == 5, now == 8], [0.05, 0.066, 0.05], 0.0)
     heights = (height["now"], height["before"])
     args = ({0: 7, 1: None}, {0: 1.4}, {7: {99: 0.0}}, GOAL, 0.5)
-    assert inherited_pairings(now, BEFORE, *args, CFG) == {(7, 6): 1.4}  # no heights: the nearer
-    assert inherited_pairings(now, BEFORE, *args, CFG, heights=heights) == {(7, 5): 1.4}  # the can
-    off = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None, knocked_volume_ratio=None)
-    assert inherited_pairings(now, BEFORE, *args, off, heights=heights) == {(7, 6): 1.4}
+    on = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None, volume_ratio=2.5)
+    assert inherited_pairings(now, BEFORE, *args, on) == {(7, 6): 1.4}  # no heights: the nearer
+    assert inherited_pairings(now, BEFORE, *args, on, heights=heights) == {(7, 5): 1.4}  # the can
+    assert TrackingConfig().volume_ratio is None  # off by default
+    assert inherited_pairings(now, BEFORE, *args, CFG, heights=heights) == {(7, 6): 1.4}
     # Nothing near of its volume: the nearer, as before.
     alone = np.where(now == 5, 0.01, heights[0])
-    assert inherited_pairings(now, BEFORE, *args, CFG, heights=(alone, heights[1])) == {(7, 6): 1.4}
+    assert inherited_pairings(now, BEFORE, *args, on, heights=(alone, heights[1])) == {(7, 6): 1.4}
 
 
 def test_an_object_merged_where_it_lay_with_a_newcomer_passes_nothing_on():
@@ -210,6 +211,21 @@ def test_an_object_dropped_on_a_knocked_objects_goal_is_recognised_by_its_look()
         assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, CFG, appearance) == without
         assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, by_look) == without
         assert inherited_pairings(now, before, paired, claims, looks, goal, 0.5, by_look, appearance) == {(7, 6): 1.6}
+
+
+def test_a_new_instance_of_another_volume_is_not_re_identified_as_a_lost_object():
+    # rot-clutter-sel episode 1: a push knocked the can (0) away and uncovered the plum, which
+    # scored 0.85 against the can's last descriptor; the can lies on its side farther off (6).
+    before = grid((0, (5, 5, 8, 8)), (1, (40, 40, 8, 8)))
+    now = grid((5, (14, 5, 5, 5)), (6, (25, 5, 6, 10)), (8, (40, 40, 8, 8)))
+    height_before = np.where(before == 0, 0.10, np.where(before == 1, 0.05, 0.0))
+    height_now = np.select([now == 5, now == 6, now == 8], [0.05, 0.066, 0.05], 0.0)
+    appearance = {(5, 0): 0.85, (6, 0): -0.3}
+    by_look = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=0.8, volume_ratio=2.5)
+    args = (now, before, {0: 7, 1: None}, {0: 1.4}, {7: {5: 0.2, 6: -0.2}}, GOAL, 0.5)
+    assert inherited_pairings(*args, by_look, appearance) == {(7, 5): 1.4}  # the plum, by look
+    assert inherited_pairings(*args, by_look, appearance, heights=(height_now, height_before)) == {(7, 6): 1.4}
+    assert reidentified([5, 6], [0], appearance, 0.8, alike=lambda i, j: i != 5) == {}
 
 
 def test_the_matcher_keeps_descriptors_for_tracking_by_look_only_when_asked():

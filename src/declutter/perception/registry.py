@@ -15,7 +15,9 @@ SEGMENTERS = ("learned", "learned-v2", "learned-network", "geometric", "oracle")
 # ``learned-flip``: the learned matcher whose turn estimate also checks the half turn with the
 # overlay shifted (``MatcherConfig.half_turn_shift_cells``), which ``learned-v2``'s fuller masks
 # of long objects need (README, "Perception figures").
-# ``learned-volume``: the learned matcher with the volume penalty (``MatcherConfig.volume_weight``).
+# ``learned-volume``: the learned matcher with session 36's volume cues: the volume penalty
+# (``MatcherConfig.volume_weight``) and successors of about a lost object's volume
+# (``TrackingConfig.volume_ratio``).
 LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume")
 MATCHERS = (*LEARNED_MATCHERS, "oracle")
 
@@ -42,10 +44,11 @@ def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
 def make_matcher(name: str, weights: str | Path | None = None) -> Matcher:
     if name in LEARNED_MATCHERS:
         from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
+        from declutter.perception.matching.tracking import TrackingConfig
 
         config = {
             "learned-flip": MatcherConfig(half_turn_shift_cells=15),
-            "learned-volume": MatcherConfig(volume_weight=2.0),
+            "learned-volume": MatcherConfig(volume_weight=2.0, tracking=TrackingConfig(volume_ratio=2.5)),
         }.get(name)
         return LearnedMatcher(weights, config=config)
     if name == "oracle":

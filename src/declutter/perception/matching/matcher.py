@@ -73,7 +73,7 @@ class MatcherConfig:
     # test rot-clutter-sel scenes (learned segmenter), the 374 true pairs' ratios ran from 0.28
     # (a screwdriver piece) to 2.15, 1 % below 0.51, no compact object below 0.48; 20 of the
     # matcher's 42 wrong pairs lay beyond 2.5 times (a plum on a soup can's goal: 0.18-0.24).
-    # The ``learned-volume`` matcher turns it on.
+    # The ``learned-volume`` matcher turns it on (and ``TrackingConfig.volume_ratio``).
     volume_weight: float = 0.0
     volume_tolerance: float = 2.5
     volume_cap: float = 1.5

@@ -30,13 +30,15 @@ class TrackingConfig:
     # (rot-swap episode 56).
     knocked_min_share: float = 0.3
     # Tipping changes an object's footprint but hardly the volume under its top surface (a
-    # soup can: about 400 cm3 standing, 390 lying): of the knocked object's candidate
-    # successors, the nearest whose heightmap volume lies within this factor of the lost
-    # object's is it, if any does; else the nearest. A push knocked a placed soup can (987
-    # cells, about 390 cm3) onto its side 11 cm away; a plum (463 cells, about 55 cm3) that the
-    # push had uncovered 4 cm from the can's old place took its goal as the nearest new
-    # instance, and the lying can went to the bin (rot-clutter-sel episode 1). None: off.
-    knocked_volume_ratio: float | None = 2.5
+    # soup can: about 400 cm3 standing, 390 lying), so a lost object's successor holds within
+    # this factor of its volume: a new instance of another volume is not it by look
+    # (``same_look``), and of the knocked object's candidates the nearest of its volume is it
+    # (else the nearest, as without). A push knocked a placed soup can (987 cells) onto its
+    # side 11 cm away and uncovered a plum 4 cm from the can's old place (463 cells, a fifth
+    # of its volume); the plum, re-identified by look as the can, took its goal, and the lying
+    # can went to the bin (rot-clutter-sel episode 1). None: off, by default; the
+    # ``learned-volume`` matcher sets 2.5.
+    volume_ratio: float | None = None
     on_goal_share: float = 0.5  # share of a new instance on the goal: the object put there
     # An object with this share of its footprint inside one instance now, less than this share of
     # which lies on its footprint and the rest mostly on another goal, has not moved: the segmenter
@@ -141,7 +143,7 @@ def inherited_pairings(
     as it by look.
 
     ``heights``: (now, before) top-down heights above the table (m) on the grid of ``labels``;
-    with ``cfg.knocked_volume_ratio`` they tell a knocked object's successor by its volume.
+    with ``cfg.volume_ratio`` a successor must hold about the lost object's volume.
     """
     iou = overlaps(labels, before)
     merged = _merged_into(labels, before, cfg.merged_share)
@@ -149,7 +151,13 @@ def inherited_pairings(
     stayed, kept = {i for i, _ in still}, {j for _, j in still}
     new = [int(i) for i in np.unique(labels[labels >= 0]) if int(i) not in stayed]
     gone = [int(j) for j in np.unique(before[before >= 0]) if int(j) not in kept]
-    known = reidentified(new, gone, appearance, cfg.same_look)
+    alike = None
+    if heights is not None and cfg.volume_ratio is not None:
+
+        def alike(i: int, j: int) -> bool:
+            return _same_volume(heights, labels, before, i, j, cfg.volume_ratio)
+
+    known = reidentified(new, gone, appearance, cfg.same_look, alike)
     out: dict[tuple[int, int], float] = {}
     for j, g in paired.items():
         if g is None or j not in claims or g not in looks:
@@ -191,13 +199,20 @@ def inherited_pairings(
 
 
 def reidentified(
-    new: list[int], gone: list[int], appearance: dict[tuple[int, int], float] | None, same_look: float | None
+    new: list[int],
+    gone: list[int],
+    appearance: dict[tuple[int, int], float] | None,
+    same_look: float | None,
+    alike=None,
 ) -> dict[int, int]:
     """{new instance: instance before} for the pairs of the one-to-one assignment of new
-    instances to those that went missing, by descriptor score, that score ``same_look`` or more."""
+    instances to those that went missing, by descriptor score, that score ``same_look`` or more
+    (and, given ``alike(new, before)``, pass it: of about the same volume)."""
     if same_look is None or not appearance or not new or not gone:
         return {}
-    score = np.array([[appearance.get((i, j), -np.inf) for j in gone] for i in new])
+    score = np.array(
+        [[appearance.get((i, j), -np.inf) if alike is None or alike(i, j) else -np.inf for j in gone] for i in new]
+    )
     rows, cols = linear_sum_assignment(-np.where(np.isfinite(score), score, -1e6))
     return {new[r]: gone[c] for r, c in zip(rows, cols) if score[r, c] >= same_look}
 
@@ -272,8 +287,8 @@ def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg, heights=
         centre = was.mean(axis=0)
         dist = sorted((float(np.hypot(*(np.argwhere(labels == i).mean(axis=0) - centre))), i) for i in free)
         near = [i for d, i in dist if d <= cfg.radius_cells]
-        if near and heights is not None and cfg.knocked_volume_ratio is not None:
-            alike = [i for i in near if _same_volume(heights, labels, before, i, j, cfg.knocked_volume_ratio)]
+        if near and heights is not None and cfg.volume_ratio is not None:
+            alike = [i for i in near if _same_volume(heights, labels, before, i, j, cfg.volume_ratio)]
             near = alike or near
         if near:
             return near[0]
