@@ -2,7 +2,13 @@ import numpy as np
 
 from declutter.perception.matching.crops import TopDownScene
 from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
-from declutter.perception.matching.tracking import TrackingConfig, inherited_pairings, overlaps, reidentified
+from declutter.perception.matching.tracking import (
+    SameVolume,
+    TrackingConfig,
+    inherited_pairings,
+    overlaps,
+    reidentified,
+)
 
 CFG = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None)  # by footprint only
 
@@ -75,8 +81,9 @@ def test_of_the_new_instances_near_a_knocked_object_the_one_of_its_volume_succee
     # rot-clutter-sel episode 1: a push knocked a placed can onto its side, farther away than
     # a plum it uncovered beside the can's old place.
     now = grid((6, (14, 5, 5, 5)), (5, (25, 5, 6, 10)), (8, (40, 40, 8, 8)))
-    height = {"before": np.where(BEFORE == 0, 0.10, np.where(BEFORE == 1, 0.05, 0.0))}
-    height["now"] = np.select([now == 6, now == 5, now == 8], [0.05, 0.066, 0.05], 0.0)
+    # 8 x 8 cells of 2 mm and 3 cm tall: a can in this small world, and no long object.
+    height = {"before": np.where(BEFORE == 0, 0.03, np.where(BEFORE == 1, 0.015, 0.0))}
+    height["now"] = np.select([now == 6, now == 5, now == 8], [0.015, 0.02, 0.015], 0.0)
     heights = (height["now"], height["before"])
     args = ({0: 7, 1: None}, {0: 1.4}, {7: {99: 0.0}}, GOAL, 0.5)
     on = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=None, volume_ratio=2.5)
@@ -85,7 +92,7 @@ def test_of_the_new_instances_near_a_knocked_object_the_one_of_its_volume_succee
     assert TrackingConfig().volume_ratio is None  # off by default
     assert inherited_pairings(now, BEFORE, *args, CFG, heights=heights) == {(7, 6): 1.4}
     # Nothing near of its volume: the nearer, as before.
-    alone = np.where(now == 5, 0.01, heights[0])
+    alone = np.where(now == 5, 0.003, heights[0])
     assert inherited_pairings(now, BEFORE, *args, on, heights=(alone, heights[1])) == {(7, 6): 1.4}
 
 
@@ -218,14 +225,29 @@ def test_a_new_instance_of_another_volume_is_not_re_identified_as_a_lost_object(
     # scored 0.85 against the can's last descriptor; the can lies on its side farther off (6).
     before = grid((0, (5, 5, 8, 8)), (1, (40, 40, 8, 8)))
     now = grid((5, (14, 5, 5, 5)), (6, (25, 5, 6, 10)), (8, (40, 40, 8, 8)))
-    height_before = np.where(before == 0, 0.10, np.where(before == 1, 0.05, 0.0))
-    height_now = np.select([now == 5, now == 6, now == 8], [0.05, 0.066, 0.05], 0.0)
+    height_before = np.where(before == 0, 0.03, np.where(before == 1, 0.015, 0.0))
+    height_now = np.select([now == 5, now == 6, now == 8], [0.015, 0.02, 0.015], 0.0)
     appearance = {(5, 0): 0.85, (6, 0): -0.3}
     by_look = TrackingConfig(drop=0.5, radius_cells=20, on_goal_share=0.5, same_look=0.8, volume_ratio=2.5)
     args = (now, before, {0: 7, 1: None}, {0: 1.4}, {7: {5: 0.2, 6: -0.2}}, GOAL, 0.5)
     assert inherited_pairings(*args, by_look, appearance) == {(7, 5): 1.4}  # the plum, by look
     assert inherited_pairings(*args, by_look, appearance, heights=(height_now, height_before)) == {(7, 6): 1.4}
     assert reidentified([5, 6], [0], appearance, 0.8, alike=lambda i, j: i != 5) == {}
+
+
+def test_a_piece_of_a_long_object_has_the_objects_volume_enough():
+    # A screwdriver (40 x 6 cells, 2 cm tall) cut in two: its shaft piece holds a fifth of it.
+    before = grid((0, (5, 5, 6, 40)))
+    now = grid((5, (5, 5, 6, 8)), (6, (30, 30, 8, 8)))
+    height_before = np.where(before == 0, 0.02, 0.0)
+    height_now = np.select([now == 5, now == 6], [0.02, 0.2], 0.0)
+    cfg = TrackingConfig(volume_ratio=2.5)
+    alike = SameVolume((height_now, height_before), now, before, cfg)
+    assert alike(5, 0)  # the piece: less of a long object
+    assert not alike(6, 0)  # more, 2.7 times its volume, is no piece
+    assert not SameVolume(
+        (height_now, height_before), now, before, TrackingConfig(volume_ratio=2.5, volume_max_elongation=np.inf)
+    )(5, 0)
 
 
 def test_the_matcher_keeps_descriptors_for_tracking_by_look_only_when_asked():

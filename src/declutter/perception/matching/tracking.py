@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from declutter.perception.matching.extents import volume_under
+from declutter.perception.matching.crops import TopDownScene
+from declutter.perception.matching.extents import elongated, heightmap_volume, sorted_extents
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,7 @@ class TrackingConfig:
     # can went to the bin (rot-clutter-sel episode 1). None: off, by default; the
     # ``learned-volume`` matcher sets 2.5.
     volume_ratio: float | None = None
+    volume_max_elongation: float = 2.5  # a piece of an object this long may hold less (``SameVolume``)
     on_goal_share: float = 0.5  # share of a new instance on the goal: the object put there
     # An object with this share of its footprint inside one instance now, less than this share of
     # which lies on its footprint and the rest mostly on another goal, has not moved: the segmenter
@@ -151,12 +153,7 @@ def inherited_pairings(
     stayed, kept = {i for i, _ in still}, {j for _, j in still}
     new = [int(i) for i in np.unique(labels[labels >= 0]) if int(i) not in stayed]
     gone = [int(j) for j in np.unique(before[before >= 0]) if int(j) not in kept]
-    alike = None
-    if heights is not None and cfg.volume_ratio is not None:
-
-        def alike(i: int, j: int) -> bool:
-            return _same_volume(heights, labels, before, i, j, cfg.volume_ratio)
-
+    alike = None if heights is None or cfg.volume_ratio is None else SameVolume(heights, labels, before, cfg)
     known = reidentified(new, gone, appearance, cfg.same_look, alike)
     out: dict[tuple[int, int], float] = {}
     for j, g in paired.items():
@@ -192,7 +189,7 @@ def inherited_pairings(
         else:
             left_new = [i for i in new if i not in others]
             left_gone = [k for k in gone if k == j or k not in known.values()]
-            succ = _moved_successor(labels, before, j, g, left_new, left_gone, goal_labels, cfg, heights)
+            succ = _moved_successor(labels, before, j, g, left_new, left_gone, goal_labels, cfg, alike)
         if succ is not None:
             out[(g, succ)] = max(out.get((g, succ), -np.inf), claims[j])
     return out
@@ -259,13 +256,37 @@ def _carried_successor(labels, j, new, others, carried, cfg) -> int | None:
     return nearest_instance(labels, [i for i in new if i not in others], carried[j], cfg.carried_radius_cells)
 
 
-def _same_volume(heights, labels, before, i: int, j: int, ratio: float) -> bool:
-    """Whether instance ``i`` now holds within ``ratio`` of the volume ``j`` held before."""
-    now, was = volume_under(heights[0], labels == i), volume_under(heights[1], before == j)
-    return was > 0 and now > 0 and max(now / was, was / now) <= ratio
+class SameVolume:
+    """``(i, j)``: whether instance ``i`` now holds within ``cfg.volume_ratio`` of the volume
+    instance ``j`` held before. Less of it passes where either is longer than
+    ``cfg.volume_max_elongation`` times its middle extent: the segmenter cuts spoons and
+    screwdrivers in pieces, and a piece is still the object."""
+
+    def __init__(self, heights: tuple[np.ndarray, np.ndarray], labels: np.ndarray, before: np.ndarray, cfg):
+        blank = np.zeros((*labels.shape, 3), np.uint8)
+        self.scenes = (TopDownScene(blank, heights[0], labels), TopDownScene(blank, heights[1], before))
+        self.ratio, self.long = cfg.volume_ratio, cfg.volume_max_elongation
+        self._volume: dict[tuple[int, int], float] = {}
+        self._long: dict[tuple[int, int], bool] = {}
+
+    def _of(self, when: int, i: int) -> tuple[float, bool]:
+        key = (when, i)
+        if key not in self._volume:
+            scene = self.scenes[when]
+            self._volume[key] = heightmap_volume(scene, i)
+            self._long[key] = elongated(sorted_extents(scene, i), self.long)
+        return self._volume[key], self._long[key]
+
+    def __call__(self, i: int, j: int) -> bool:
+        (now, long_now), (was, long_was) = self._of(0, i), self._of(1, j)
+        if now <= 0 or was <= 0:
+            return False
+        if now < was and (long_now or long_was):
+            return True
+        return max(now / was, was / now) <= self.ratio
 
 
-def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg, heights=None) -> int | None:
+def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg, alike=None) -> int | None:
     if not new:
         return None
     on_goal = goal_labels == g
@@ -287,9 +308,8 @@ def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg, heights=
         centre = was.mean(axis=0)
         dist = sorted((float(np.hypot(*(np.argwhere(labels == i).mean(axis=0) - centre))), i) for i in free)
         near = [i for d, i in dist if d <= cfg.radius_cells]
-        if near and heights is not None and cfg.volume_ratio is not None:
-            alike = [i for i in near if _same_volume(heights, labels, before, i, j, cfg.volume_ratio)]
-            near = alike or near
+        if near and alike is not None:
+            near = [i for i in near if alike(i, j)] or near
         if near:
             return near[0]
     return free[0] if len(new) == 1 and free and gone == [j] else None
