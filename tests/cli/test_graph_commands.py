@@ -30,7 +30,9 @@ def test_graph_picture(tmp_path, capsys):
 
 
 def test_bench_ged_on_random_pairs(tmp_path, capsys):
-    assert main(["bench-ged", "--random-pairs", "3", "--nx-timeout", "10", "--out", str(tmp_path)]) == 0
+    # networkx's timeout is wall-clock: 10 s let a loaded machine (session 37, tests beside
+    # two eval workers) skip all three comparisons; on an idle one each takes a few seconds
+    assert main(["bench-ged", "--random-pairs", "3", "--nx-timeout", "30", "--out", str(tmp_path)]) == 0
     import json
 
     result = json.loads((tmp_path / "ged_benchmark.json").read_text())
