@@ -93,6 +93,15 @@ def heightmap_volume(scene: TopDownScene, i: int) -> float:
     return volume_under(scene.height, (cells[:, 0], cells[:, 1]))
 
 
+def volume_mismatch(now: float, was: float, piece_may_hold_less: bool) -> float | None:
+    """|log(now / was)| of two volumes, 0 where ``now`` is the smaller and a piece may hold
+    less (a long object's: the segmenter cuts spoons and screwdrivers); None without both."""
+    if now <= 0 or was <= 0:
+        return None
+    m = float(np.log(now / was))
+    return 0.0 if m < 0 and piece_may_hold_less else abs(m)
+
+
 def volume_penalties(
     goal: TopDownScene,
     g_ids: list[int],
@@ -120,10 +129,7 @@ def volume_penalties(
     slack = float(np.log(tolerance))
     for r in range(len(g_ids)):
         for k in range(len(c_ids)):
-            if vg[r] <= 0 or vc[k] <= 0:
-                continue
-            m = float(np.log(vc[k] / vg[r]))
-            if m < 0 and (long_g[r] or long_c[k]):
-                continue
-            out[r, k] = min(cap, weight * max(0.0, abs(m) - slack))
+            m = volume_mismatch(vc[k], vg[r], long_g[r] or long_c[k])
+            if m is not None:
+                out[r, k] = min(cap, weight * max(0.0, m - slack))
     return out

@@ -15,7 +15,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from declutter.perception.matching.crops import TopDownScene
-from declutter.perception.matching.extents import elongated, heightmap_volume, sorted_extents
+from declutter.perception.matching.extents import elongated, heightmap_volume, sorted_extents, volume_mismatch
 
 
 @dataclass(frozen=True)
@@ -265,7 +265,7 @@ class SameVolume:
     def __init__(self, heights: tuple[np.ndarray, np.ndarray], labels: np.ndarray, before: np.ndarray, cfg):
         blank = np.zeros((*labels.shape, 3), np.uint8)
         self.scenes = (TopDownScene(blank, heights[0], labels), TopDownScene(blank, heights[1], before))
-        self.ratio, self.long = cfg.volume_ratio, cfg.volume_max_elongation
+        self.slack, self.long = float(np.log(cfg.volume_ratio)), cfg.volume_max_elongation
         self._volume: dict[tuple[int, int], float] = {}
         self._long: dict[tuple[int, int], bool] = {}
 
@@ -279,11 +279,8 @@ class SameVolume:
 
     def __call__(self, i: int, j: int) -> bool:
         (now, long_now), (was, long_was) = self._of(0, i), self._of(1, j)
-        if now <= 0 or was <= 0:
-            return False
-        if now < was and (long_now or long_was):
-            return True
-        return max(now / was, was / now) <= self.ratio
+        m = volume_mismatch(now, was, long_now or long_was)
+        return m is not None and m <= self.slack
 
 
 def _moved_successor(labels, before, j, g, new, gone, goal_labels, cfg, alike=None) -> int | None:
