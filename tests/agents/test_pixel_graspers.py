@@ -90,6 +90,11 @@ def test_grid_over_moves_the_grid_only_for_a_point_off_it():
     assert moved.shape == ws.shape and moved.center[0] == ws.center[0]
     assert b[1, 0] + MOVED_GRID_INSET <= -0.33 < b[1, 0] + MOVED_GRID_INSET + 0.02  # the least whole step
     assert grid_over(ws, 0.5, -0.331) == moved  # nearby points keep the grid (and its memory)
+    # Within ``keep_within`` of the edge (on it, but partly off its grid) the grid moves too.
+    assert grid_over(ws, 0.5, -0.23, keep_within=0.04) != ws
+    assert grid_over(ws, 0.5, -0.23) is ws and grid_over(ws, 0.5, -0.2, keep_within=0.04) is ws
+    b = grid_over(ws, 0.5, -0.23, keep_within=0.04).bounds
+    assert b[1, 0] + MOVED_GRID_INSET <= -0.23 < b[1, 0] + MOVED_GRID_INSET + 0.02
 
 
 def test_learned_grasper_picks_an_object_off_the_workspace(world):

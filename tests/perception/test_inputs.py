@@ -121,6 +121,27 @@ def test_strays_are_objects_off_the_workspace_within_reach_not_the_bin_its_walls
     assert set(np.unique(seg[strays == 0])) == {off} and strays.max() == 0  # not the bin, its walls, robot or far box
 
 
+def test_top_split_judges_an_object_past_the_edge_by_its_top_surface(world):
+    """A cube knocked 3.5 cm past the workspace's corner: its median camera point lies within the
+    2 cm margin, its top surface beyond the 5 mm one (rot-clutter-sel episode 65)."""
+    from declutter.perception.inputs import split_by_workspace
+    from declutter.simulation.objects import resolve_objects
+
+    model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
+    inside = world.add_object(model, 0.5, 0.0, 0.0)
+    past = world.add_object(model, 0.225, -0.27, 0.0)  # its centre 1.9 cm / 1.4 cm past the edges
+    world.settle()
+    image = world.render()
+    seg = image.segmentation
+    labels = np.where(np.isin(seg, [inside, past]), seg, -1).astype(np.int32)
+    bounds = world.cfg.workspace.bounds
+    args = (labels, image.depth, image.intrinsics, image.extrinsics, bounds)
+    kept, strays = split_by_workspace(*args)
+    assert set(np.unique(seg[kept >= 0])) == {inside, past} and strays.max() == -1
+    kept, strays = split_by_workspace(*args, top_split=True)
+    assert set(np.unique(seg[kept >= 0])) == {inside} and set(np.unique(seg[strays >= 0])) == {past}
+
+
 def test_downsampled_colour_is_the_truncated_block_mean():
     rng = np.random.default_rng(1)
     for factor in (2, 3, 4):

@@ -85,6 +85,25 @@ def test_learned_v2_loads_its_own_weights():
     assert any(not torch.equal(w1[k], w2[k]) for k in w1 if w1[k].is_floating_point())
 
 
+def test_learned_edge_is_the_learned_segmenter_with_the_top_split_and_grids_follow_it():
+    from declutter.agents.graspers.masks import EDGE_BAND_M, SequencerInstanceMasks
+    from declutter.perception.registry import make_segmenter
+
+    plain, edge = make_segmenter("learned"), make_segmenter("learned-edge")
+    assert not plain.top_split and edge.top_split and plain.cfg == edge.cfg
+    w1, w2 = plain.model.state_dict(), edge.model.state_dict()
+    assert all(torch.equal(w1[k], w2[k]) for k in w1)
+
+    class _Sequencer:
+        uses_ground_truth = False
+
+        def __init__(self, segmenter):
+            self.segmenter = segmenter
+
+    assert SequencerInstanceMasks(_Sequencer(plain)).edge_band() == 0.0
+    assert SequencerInstanceMasks(_Sequencer(edge)).edge_band() == EDGE_BAND_M
+
+
 def test_the_flip_and_volume_matchers_differ_only_in_their_own_setting():
     from dataclasses import replace
 

@@ -22,6 +22,7 @@ class Segmenter(ABC):
     # Instances of the last current image that lie off the workspace but within the arm's reach
     # (ids 0..m-1, -1 elsewhere; see ``inputs.split_by_workspace``), for a segmenter that keeps them.
     last_strays: np.ndarray | None = None
+    top_split = False  # see ``ImageSegmenter``
 
     def reset(self, ground_truth=None) -> None:
         """Start of an episode; oracle segmenters get ground truth here."""
@@ -93,10 +94,14 @@ class ImageSegmenter(Segmenter):
     """A segmenter that sees pixels only: one ``segment`` for both images, the goal's result
     kept for the episode (the goal image never changes), objects off the workspace dropped."""
 
-    def __init__(self, workspace_bounds: np.ndarray | None = None):
+    def __init__(self, workspace_bounds: np.ndarray | None = None, top_split: bool = False):
+        """``top_split``: which instances lie on the workspace is told by their top surface
+        (``inputs.split_by_workspace``), and graspers move their grid over objects near its
+        edge (``MaskSource.view_reaching``); off by default (``--segmenter learned-edge``)."""
         from declutter.simulation.heightmap import WorkspaceConfig
 
         self.bounds = WorkspaceConfig().bounds if workspace_bounds is None else workspace_bounds
+        self.top_split = top_split
         self._goal: tuple = (None, None)
 
     def reset(self, ground_truth=None) -> None:
@@ -115,7 +120,7 @@ class ImageSegmenter(Segmenter):
 
         rgb, depth = check_rgbd(rgb, depth)
         labels = self.segment_image(rgb, depth, intrinsics, extrinsics)
-        return split_by_workspace(labels, depth, intrinsics, extrinsics, self.bounds)
+        return split_by_workspace(labels, depth, intrinsics, extrinsics, self.bounds, top_split=self.top_split)
 
     def segment_current(self, obs: Observation) -> np.ndarray:
         if obs.rgb is None or obs.depth is None:

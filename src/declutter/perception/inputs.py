@@ -100,6 +100,11 @@ STRAY_REACH = ((0.16, 0.74), (-0.42, 0.42))
 STRAY_BIN = BinConfig().outer_bounds + np.array([-0.01, 0.01])
 STRAY_MAX_Z = 0.20
 STRAY_MIN_PIXELS = 150
+# ``top_split``: an instance lies where its top surface does, the median of its points at least
+# TOP_SHARE of its 95th-percentile height up, with a margin of TOP_MARGIN (depth noise); side faces
+# the camera sees do not pull it there. Goal objects stand at least 2.5 cm inside the workspace.
+TOP_SHARE = 0.8
+TOP_MARGIN = 0.005
 
 
 def split_by_workspace(
@@ -109,12 +114,18 @@ def split_by_workspace(
     extrinsics: np.ndarray,
     bounds: np.ndarray,
     margin: float = 0.02,
+    top_split: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """(on the workspace, strays): instances whose median point lies on the workspace (widened by
     ``margin``: the camera sees an object's near side, so a goal object at the edge may have
     its median just beyond it), renumbered 0..n-1 in order of appearance; and, numbered the
     same way, those off it that lie on the table within the arm's reach (``STRAY_REACH``), not
-    in the bin and not on the robot."""
+    in the bin and not on the robot.
+
+    ``top_split``: judged by the median of the top surface's points instead, widened by
+    ``TOP_MARGIN`` only. The 2 cm margin kept a Rubik's cube knocked 3.5 cm past the workspace's
+    corner on it; its heightmap showed 6 of its cells, no part could act on it, and as no
+    stray it was never binned (rot-clutter-sel episode 65, session 38)."""
     remap = np.full(int(labels.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
     stray = remap.copy()
     k = m = 0
@@ -123,7 +134,13 @@ def split_by_workspace(
     for i, pixels in pixels_by_instance(np.where(depth > 0, labels, -1)).items():
         pts = depth_to_points(depth, intrinsics, extrinsics, pixels=pixels)  # its readings only
         x, y = np.median(pts[:, 0]), np.median(pts[:, 1])
-        if bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin:
+        wide = margin
+        if top_split:
+            top = pts[pts[:, 2] >= TOP_SHARE * np.percentile(pts[:, 2], 95)]
+            if len(top):
+                x, y = np.median(top[:, 0]), np.median(top[:, 1])
+            wide = TOP_MARGIN
+        if bounds[0, 0] - wide <= x <= bounds[0, 1] + wide and bounds[1, 0] - wide <= y <= bounds[1, 1] + wide:
             remap[i + 1] = k
             k += 1
         elif (

@@ -45,8 +45,9 @@ class LearnedSegmenter(ImageSegmenter):
         weights: str | Path | SegNet | None = None,
         workspace_bounds=None,
         config: LearnedSegmenterConfig | None = None,
+        top_split: bool = False,
     ):
-        super().__init__(workspace_bounds)
+        super().__init__(workspace_bounds, top_split)
         self.model = weights if isinstance(weights, SegNet) else SegNet.from_pretrained(weights or SEGNET_WEIGHTS)
         self.model.eval()
         self.cfg = config or LearnedSegmenterConfig()

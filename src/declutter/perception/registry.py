@@ -11,7 +11,10 @@ from declutter.perception.base import Matcher, Segmenter
 # trained on twice the data). It segments test scenes better, but the learned agent did no better
 # with it on the rows measured (README, "Perception figures"), so ``learned`` stays the default,
 # and Table 2's.
-SEGMENTERS = ("learned", "learned-v2", "learned-network", "geometric", "oracle")
+# ``learned-edge``: the learned segmenter whose instances lie on the workspace where their top
+# surface does (``ImageSegmenter.top_split``); graspers then also move their grid over objects
+# near the workspace's edge (session 38, README "Learned agent figures").
+SEGMENTERS = ("learned", "learned-v2", "learned-edge", "learned-network", "geometric", "oracle")
 # ``learned-flip``: the learned matcher whose turn estimate also checks the half turn with the
 # overlay shifted (``MatcherConfig.half_turn_shift_cells``), which ``learned-v2``'s fuller masks
 # of long objects need (README, "Perception figures").
@@ -23,13 +26,13 @@ MATCHERS = (*LEARNED_MATCHERS, "oracle")
 
 
 def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
-    if name in ("learned", "learned-v2", "learned-network"):
+    if name in ("learned", "learned-v2", "learned-edge", "learned-network"):
         from declutter.perception.learned import SEGNET_V2_WEIGHTS, LearnedSegmenter, LearnedSegmenterConfig
 
         config = LearnedSegmenterConfig(split_step=0.0) if name == "learned-network" else None
         if weights is None and name == "learned-v2":
             weights = SEGNET_V2_WEIGHTS
-        return LearnedSegmenter(weights, config=config)
+        return LearnedSegmenter(weights, config=config, top_split=name == "learned-edge")
     if name == "geometric":
         from declutter.perception.geometric import GeometricSegmenter
 

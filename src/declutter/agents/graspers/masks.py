@@ -20,6 +20,9 @@ from declutter.simulation.heightmap import WorkspaceConfig, project_heightmap, p
 # edge (push starts within 10 cm of it, grasp candidates around it) ...
 MOVED_GRID_INSET = 0.12
 MOVED_GRID_STEP = 0.02  # m: ... and moves in whole steps, so one object keeps one grid
+# With a ``top_split`` segmenter, objects this close to the workspace's edge are grasped from a
+# moved grid too (``MaskSource.edge_band``): part of them lies off the workspace's own grid.
+EDGE_BAND_M = 0.04
 STRAY_BASE = 10_000  # a graph sequencer names stray k (``Segmenter.last_strays``) STRAY_BASE + k
 # An instance mostly hidden after a grasp is judged lifted on what shows, if at least this much
 # shows and this share of it was emptied. One paired with the grasped one's goal (a piece the
@@ -71,10 +74,15 @@ class MaskSource(ABC):
         xy = self._median_xy(obs, obj)
         if xy is None:
             return view, workspace
-        moved = grid_over(workspace, *xy)
+        moved = grid_over(workspace, *xy, keep_within=self.edge_band())
         if moved == workspace:
             return view, workspace
         return target_view(obs, self.image_mask(obs, obj), moved), moved
+
+    def edge_band(self) -> float:
+        """How far inside the workspace's edge an object must lie for ``view_reaching`` to keep
+        the workspace's own grid (m); 0: only objects off it get a moved grid."""
+        return 0.0
 
     def _median_xy(self, obs: Observation, obj) -> tuple[float, float] | None:
         if obs.depth is None:
@@ -185,6 +193,12 @@ class SequencerInstanceMasks(MaskSource):
     def off_workspace(self, obs: Observation, obj) -> bool:
         return obj >= STRAY_BASE and self.sequencer.last_strays is not None
 
+    def edge_band(self) -> float:
+        """``EDGE_BAND_M`` with a ``top_split`` segmenter: a padlock knocked to 4 mm inside the
+        edge showed a third of itself on the grid, and the two pushes the grasper tried there
+        were out of reach (rot-clutter-sel episode 94, session 38)."""
+        return EDGE_BAND_M if getattr(getattr(self.sequencer, "segmenter", None), "top_split", False) else 0.0
+
     def may_be_target(self, obs: Observation, obj) -> bool:
         scene = self.sequencer.last_scene
         return scene is not None and scene.may_be_target(obj)
@@ -234,11 +248,15 @@ class SequencerInstanceMasks(MaskSource):
         return out
 
 
-def grid_over(workspace: WorkspaceConfig, x: float, y: float, inset: float = MOVED_GRID_INSET) -> WorkspaceConfig:
-    """``workspace`` itself if (x, y) lies on it; otherwise the same grid moved, in whole
-    ``MOVED_GRID_STEP`` steps, the least that puts (x, y) ``inset`` inside its edge."""
+def grid_over(
+    workspace: WorkspaceConfig, x: float, y: float, inset: float = MOVED_GRID_INSET, keep_within: float = 0.0
+) -> WorkspaceConfig:
+    """``workspace`` itself if (x, y) lies on it, at least ``keep_within`` inside its edge;
+    otherwise the same grid moved, in whole ``MOVED_GRID_STEP`` steps, the least that puts
+    (x, y) ``inset`` inside its edge."""
     b = workspace.bounds
-    if b[0, 0] <= x <= b[0, 1] and b[1, 0] <= y <= b[1, 1]:
+    k = keep_within
+    if b[0, 0] + k <= x <= b[0, 1] - k and b[1, 0] + k <= y <= b[1, 1] - k:
         return workspace
     shift = []
     for v, (lo, hi) in ((x, b[0]), (y, b[1])):
