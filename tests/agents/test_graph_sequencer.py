@@ -273,3 +273,29 @@ def test_an_object_where_the_goal_image_sees_nothing_goes_first():
     assert _sequencer(ExactGEDScorer()).rank(scene) == [1, 2]
     blind = PerceivedScene(current, goal, {1: 1, 2: None}, done=set(), goal_unseen=current == 2)
     assert _sequencer(ExactGEDScorer()).rank(blind) == [2, 1]
+
+
+def _ordered_with_strays(monkeypatch, top_split: bool, unfilled: list[int]) -> list[int]:
+    """``order`` on a stubbed perception: target 1 (paired, its goal free), non-target 2 and one
+    stray off the workspace."""
+    import declutter.agents.sequencers.graph as graph
+
+    current = _map((0.6, 0.0, 0.02, 1), (0.4, 0.0, 0.02, 2))
+    goal = _map((0.6, 0.15, 0.02, 1), (0.35, -0.15, 0.02, 3))
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set(), unfilled=unfilled)
+    monkeypatch.setattr(graph, "perceive", lambda *args, **kwargs: scene)
+    seq = _sequencer(ExactGEDScorer())
+    seq.segmenter.top_split = top_split
+    seq.segmenter.last_strays = np.full((4, 4), -1, np.int32)
+    seq.segmenter.last_strays[0, 0] = 0
+    return seq.order(None)
+
+
+def test_with_the_top_split_a_stray_comes_before_unpaired_objects_while_a_goal_is_unfilled(monkeypatch):
+    from declutter.agents.graspers.masks import STRAY_BASE
+
+    # The stray may be goal 3's object: before the non-target, which would wait in a buffer.
+    assert _ordered_with_strays(monkeypatch, True, [3]) == [1, STRAY_BASE, 2]
+    # Without the top split, or with every goal filled, strays come last.
+    assert _ordered_with_strays(monkeypatch, False, [3])[-1] == STRAY_BASE
+    assert _ordered_with_strays(monkeypatch, True, [])[-1] == STRAY_BASE

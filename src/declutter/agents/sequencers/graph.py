@@ -162,7 +162,16 @@ class GraphSequencer(Sequencer):
         # to move when a grasper reaches them, and the placer brings them back onto it.
         self.last_strays = self.segmenter.last_strays
         if self.last_strays is not None:
-            ranked = ranked + [STRAY_BASE + k for k in instance_ids(self.last_strays)]
+            strays = [STRAY_BASE + k for k in instance_ids(self.last_strays)]
+            if strays and self.segmenter.top_split and scene.unfilled and not scene.endgame:
+                # A stray may be the object of a goal nothing fills: it comes back before the
+                # unpaired objects, which wait for that goal in buffers. With the tennis ball
+                # off the workspace, a spoon went from buffer to buffer 2 cm apart for 40
+                # steps (rot-clutter-sel episode 2, ``learned-edge``, session 38).
+                unpaired = [i for i in ranked if scene.match.get(i) is None]
+                ranked = [i for i in ranked if scene.match.get(i) is not None] + strays + unpaired
+            else:
+                ranked = ranked + strays
         return ranked or self._last_resort(scene)
 
     def _last_resort(self, scene: PerceivedScene) -> list[int]:
