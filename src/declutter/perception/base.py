@@ -96,8 +96,9 @@ class ImageSegmenter(Segmenter):
 
     def __init__(self, workspace_bounds: np.ndarray | None = None, top_split: bool = False):
         """``top_split``: which instances lie on the workspace is told by their top surface
-        (``inputs.split_by_workspace``), and graspers move their grid over objects near its
-        edge (``MaskSource.view_reaching``); off by default (``--segmenter learned-edge``)."""
+        (``inputs.split_by_workspace``); with it, graspers move their grid over objects near its
+        edge (``MaskSource.edge_band``) and a graph sequencer brings strays back before it moves
+        unpaired objects while a goal is unfilled. Off by default (``--segmenter learned-edge``)."""
         from declutter.simulation.heightmap import WorkspaceConfig
 
         self.bounds = WorkspaceConfig().bounds if workspace_bounds is None else workspace_bounds
