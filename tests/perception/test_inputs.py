@@ -122,8 +122,8 @@ def test_strays_are_objects_off_the_workspace_within_reach_not_the_bin_its_walls
 
 
 def test_top_split_judges_an_object_past_the_edge_by_its_top_surface(world):
-    """A cube knocked 3.5 cm past the workspace's corner: its median camera point lies within the
-    2 cm margin, its top surface beyond the 5 mm one (rot-clutter-sel episode 65)."""
+    """A box just past the workspace's corner, as the Rubik's cube of rot-clutter-sel episode 65:
+    its median camera point lies within the 2 cm margin, its top surface beyond the 5 mm one."""
     from declutter.perception.inputs import split_by_workspace
     from declutter.simulation.objects import resolve_objects
 

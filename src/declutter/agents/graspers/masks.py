@@ -197,7 +197,7 @@ class SequencerInstanceMasks(MaskSource):
         """``EDGE_BAND_M`` with a ``top_split`` segmenter: a padlock knocked to 4 mm inside the
         edge showed a third of itself on the grid, and the two pushes the grasper tried there
         were out of reach (rot-clutter-sel episode 94, session 38)."""
-        return EDGE_BAND_M if getattr(getattr(self.sequencer, "segmenter", None), "top_split", False) else 0.0
+        return EDGE_BAND_M if self.sequencer.segmenter.top_split else 0.0
 
     def may_be_target(self, obs: Observation, obj) -> bool:
         scene = self.sequencer.last_scene
