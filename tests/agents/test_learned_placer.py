@@ -111,6 +111,49 @@ def test_an_unpaired_piece_that_lifted_a_paired_one_goes_to_that_goal(monkeypatc
     assert np.array_equal(view.mask, (scene.current == 1) | (scene.current == 2))  # one template
 
 
+def _volume_placer(scene, held_height: float) -> tuple[LearnedPlacer, Observation]:
+    """A placer whose sequencer's matcher weighs volumes (``learned-volume``), after a grasp of
+    unpaired instance 1 standing ``held_height`` tall; the goal image shows goal 7 2 cm tall."""
+    scene.height[scene.current == 1] = held_height
+    cfg = SimpleNamespace(workspace=WorkspaceConfig())
+    matcher = SimpleNamespace(cfg=SimpleNamespace(volume_weight=2.0, volume_tolerance=2.5))
+    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=matcher, cfg=cfg)
+    masks = SequencerInstanceMasks(sequencer)
+    assert masks.adopt_volume_ratio() == 2.5
+    placer = LearnedPlacer(PlacePolicy.from_pretrained(placer_module.DEFAULT_WEIGHTS), masks)
+    placer.reset()
+    obs = _obs()
+    placer.observe_grasp(obs, 1, Action("grasp", 0.45, -0.05, math.pi / 2))
+    goal_height = np.where(scene.goal >= 0, 0.02, 0.0).astype(np.float32)
+    placer._goal = (obs.goal_depth, scene.color, goal_height, None)
+    return placer, obs
+
+
+def _both_came_up(monkeypatch, scene) -> None:
+    after = scene.height.copy()
+    after[(scene.current == 1) | (scene.current == 2)] = 0.0
+    after[100:110, 85:95] = 0.35
+    monkeypatch.setattr(placer_module, "project_heightmap", lambda *a, **k: (scene.color, after))
+
+
+def test_a_lifted_piece_is_adopted_only_where_the_volumes_agree(monkeypatch):
+    # Two pieces of one object: 200 cells 5 cm tall and 400 cells 2 cm tall against a goal of
+    # 600 cells 2 cm tall, 1.5 times the volume: adopted.
+    scene = _scene()
+    placer, obs = _volume_placer(scene, 0.05)
+    _both_came_up(monkeypatch, scene)
+    placer._adopt_lifted(obs)
+    assert placer.last_lifted == [2] and placer._matched and placer.last_unadopted == []
+    # A soup can the fallen screwdriver leaned on (rot-clutter-sel episode 65): 20 cm tall, four
+    # times the goal's volume: not that target, and a buffer, not the bin (it may be another).
+    scene = _scene()
+    placer, obs = _volume_placer(scene, 0.20)
+    _both_came_up(monkeypatch, scene)
+    placer._adopt_lifted(obs)
+    assert placer.last_lifted == [2] and placer.last_unadopted == [2]
+    assert not placer._matched and placer._maybe and placer._region is None
+
+
 def test_an_unpaired_piece_goes_to_a_buffer_when_a_paired_one_may_have_come_up(monkeypatch):
     """Rot episode 89: the shaft paired with the goal showed too little past the hand to adopt its
     goal, but all of what showed was gone: not the bin (it cannot be undone), a buffer."""

@@ -84,6 +84,12 @@ class MaskSource(ABC):
         the workspace's own grid (m); 0: only objects off it get a moved grid."""
         return 0.0
 
+    def adopt_volume_ratio(self) -> float | None:
+        """How many times the volume of a held object and a piece that came up with it may
+        differ from the volume of the piece's goal object for the held object to be adopted
+        as that target; None: no volume check."""
+        return None
+
     def _median_xy(self, obs: Observation, obj) -> tuple[float, float] | None:
         if obs.depth is None:
             return None
@@ -198,6 +204,14 @@ class SequencerInstanceMasks(MaskSource):
         edge showed a third of itself on the grid, and the two pushes the grasper tried there
         were out of reach (rot-clutter-sel episode 94, session 38)."""
         return EDGE_BAND_M if self.sequencer.segmenter.top_split else 0.0
+
+    def adopt_volume_ratio(self) -> float | None:
+        """The matcher's ``volume_tolerance`` where it weighs volumes (``learned-volume``): a
+        screwdriver leaning on a soup can fell as the can came up, read as lifted with it, and
+        the can was placed on the screwdriver's goal, the hand off the workspace
+        (rot-clutter-sel episode 65, session 37)."""
+        cfg = getattr(self.sequencer.matcher, "cfg", None)
+        return cfg.volume_tolerance if getattr(cfg, "volume_weight", 0.0) else None
 
     def may_be_target(self, obs: Observation, obj) -> bool:
         scene = self.sequencer.last_scene

@@ -20,6 +20,7 @@ from scipy.ndimage import binary_dilation
 from declutter.agents.arm_model import ArmModel
 from declutter.agents.base import Action, Observation, Placer
 from declutter.agents.graspers.masks import MaskSource, TargetView
+from declutter.perception.matching.extents import volume_mismatch, volume_under
 from declutter.policies.place.policy import OCCUPIED_HEIGHT, PlacePolicy, carry, grasp_point, wrist_yaw
 from declutter.simulation.heightmap import project_heightmap
 from declutter.simulation.primitives import normalize_grasp_yaw, release_fingertip_z
@@ -94,6 +95,7 @@ class LearnedPlacer(Placer):
         self.uses_ground_truth = masks.uses_ground_truth
         self.last: dict = {}
         self.last_lifted: list = []
+        self.last_unadopted: list = []  # lifted pieces whose goal the volume check refused
         self.last_left_behind = 0  # cells of the grasped instance that stayed on the table
 
     @classmethod
@@ -149,6 +151,7 @@ class LearnedPlacer(Placer):
                 action = replace(action, yaw=yaw)
         self._grasp = (view, action)
         self._obj, self._lift_checked, self.last_lifted = obj, self._stray is not None, []
+        self.last_unadopted = []
         self._lifted_cells = None
         self.last_left_behind = 0
         self._tries, self._put_back_tried = 0, False
@@ -265,17 +268,32 @@ class LearnedPlacer(Placer):
         lifted = self._note_lifted(obs, gone, seen)
         for j in lifted:
             region = self.masks.goal_region(obs, j, ws)
-            if region is not None:
-                self._region, self._matched, self._maybe = region, True, False
-                self._turn_prior = self.masks.goal_turn(obs, j)
-                mask = view.mask | self.masks.view(obs, j, ws).mask
-                self._grasp = (TargetView(view.color, view.height, mask), grasp)
-                return
+            if region is None:
+                continue
+            mask = view.mask | self.masks.view(obs, j, ws).mask
+            if self._too_unlike_goal(obs, view.height, mask, region):
+                self.last_unadopted.append(j)
+                continue
+            self._region, self._matched, self._maybe = region, True, False
+            self._turn_prior = self.masks.goal_turn(obs, j)
+            self._grasp = (TargetView(view.color, view.height, mask), grasp)
+            return
         if not self._maybe:  # the bin cannot be undone: a buffer on weaker evidence
             suspects = self.masks.lifted_with(
                 obs, self._obj, gone, seen, LIFTED_SHARE, (grasp.x, grasp.y), judge_cells=SUSPECT_JUDGE_CELLS
             )
             self._maybe = any(self.masks.goal_region(obs, j, ws) is not None for j in suspects)
+
+    def _too_unlike_goal(self, obs: Observation, height: np.ndarray, mask: np.ndarray, region: np.ndarray) -> bool:
+        """Whether the held object with a lifted piece (``mask`` on the grasp-time ``height``)
+        differs in volume from the piece's goal object (``region``) by more than
+        ``MaskSource.adopt_volume_ratio`` times; a smaller volume is no fault (pieces)."""
+        ratio = self.masks.adopt_volume_ratio()
+        if ratio is None:
+            return False
+        _, goal_height, _ = self._goal_view(obs)
+        m = volume_mismatch(volume_under(height, mask), volume_under(goal_height, region), piece_may_hold_less=True)
+        return m is not None and m > math.log(ratio)
 
     def _note_lifted(self, obs: Observation, gone: np.ndarray, seen: np.ndarray) -> list:
         """The other instances that came up with the grasped one (``lifted_with``), and their
