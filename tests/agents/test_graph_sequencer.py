@@ -299,3 +299,21 @@ def test_with_the_top_split_a_stray_comes_before_unpaired_objects_while_a_goal_i
     # Without the top split, or with every goal filled, strays come last.
     assert _ordered_with_strays(monkeypatch, False, [3])[-1] == STRAY_BASE
     assert _ordered_with_strays(monkeypatch, True, [])[-1] == STRAY_BASE
+
+
+def test_an_unpaired_object_claims_the_goal_its_matcher_says_it_outlooks():
+    from types import SimpleNamespace
+
+    current = _map((0.6, 0.0, 0.02, 1), (0.4, 0.0, 0.02, 2), (0.4, 0.2, 0.02, 3))
+    goal = _map((0.6, 0.15, 0.02, 1))
+    seq = _sequencer(ExactGEDScorer())
+    seq.last_scene = PerceivedScene(current, goal, {1: 1, 2: None, 3: None}, done=set(), fragments={3})
+    claims = []
+    seq.matcher = SimpleNamespace(
+        outclaimed_goal=lambda i, match, keep: 1, observe_claim=lambda i, g: claims.append((i, g))
+    )
+    assert seq.claim_goal(2) == 1
+    assert seq.last_scene.match == {1: None, 2: 1, 3: None} and claims == [(2, 1)]
+    assert seq.claim_goal(3) is None  # a piece of a paired object keeps what it has
+    seq.matcher.outclaimed_goal = lambda i, match, keep: None
+    assert seq.claim_goal(1) is None and seq.last_scene.match[2] == 1

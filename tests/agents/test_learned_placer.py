@@ -186,6 +186,30 @@ def test_an_unpaired_object_that_lifted_nothing_paired_still_goes_to_the_bin(mon
     assert placer.plan(obs).primitive == "place_in_bin"
 
 
+def test_an_unpaired_object_that_claims_a_goal_is_placed_there_not_binned(monkeypatch):
+    scene = _scene()
+    placer = _placer(scene)
+    obs = _obs()
+
+    def claim_goal(i):  # the sequencer's matcher found 3 more like goal 7 than 2 is
+        scene.match.update({2: None, i: 7})
+        return 7
+
+    placer.masks.sequencer.claim_goal = claim_goal
+    placer.observe_grasp(obs, 3, Action("grasp", 0.45, 0.1, 0.0))
+    after = scene.height.copy()
+    after[scene.current == 3] = 0.0  # it came up alone
+    monkeypatch.setattr(placer_module, "project_heightmap", lambda *a, **k: (scene.color, after))
+    action = placer.plan(obs)
+    assert placer.last_claimed and placer._matched and np.array_equal(placer._region, scene.goal == 7)
+    assert action.primitive == "place" and action.info["claimed"]
+    # Without a claim, the bin.
+    placer = _placer(scene)
+    scene.match.update({2: 7, 3: None})
+    placer.observe_grasp(obs, 3, Action("grasp", 0.45, 0.1, 0.0))
+    assert placer.plan(obs).primitive == "place_in_bin" and not placer.last_claimed
+
+
 def _lift_leaves(monkeypatch, scene, placer, stays: np.ndarray) -> None:
     """The table after the grasp of instance 2: emptied but for ``stays``, the hand over (100, 120)."""
     after = np.where(stays, scene.height, 0.0).astype(np.float32)

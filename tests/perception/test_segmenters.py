@@ -267,6 +267,38 @@ def test_a_piece_split_off_a_placed_instance_takes_its_goal_from_a_less_similar_
     assert matcher.pair_new_instances(match, [5], keep={1}) == match
 
 
+def test_an_object_on_its_way_to_the_bin_takes_a_goal_it_looks_more_like_than_its_holder():
+    # rot-clutter-sel episode 37: the plum (4) held the screwdriver's goal 8 at 1.11, the
+    # screwdriver (5), uncovered since the first pairing, scored 1.57 against it.
+    from types import SimpleNamespace
+
+    from declutter.perception.matching.matcher import LearnedMatcher, MatcherConfig
+
+    matcher = LearnedMatcher.__new__(LearnedMatcher)
+    matcher.model = SimpleNamespace(config=SimpleNamespace(min_similarity=0.3))
+    matcher.cfg = MatcherConfig(claim_margin=0.0)
+    matcher._inherited = {}
+    sim = np.array([[1.6, 0.2, 1.9], [0.9, 1.11, 1.57]])  # goals 7, 8; instances 1 (placed), 4, 5
+    matcher.last = {"similarity": sim, "goal_ids": [7, 8], "ids": [1, 4, 5]}
+    match = {1: 7, 4: 8, 5: None}
+    assert matcher.outclaimed_goal(5, match, keep={1}) == 8  # goal 7 stays the placed object's
+    assert matcher.outclaimed_goal(4, match, keep={1}) is None  # paired already
+    matcher._inherited = {(8, 4): 1.7}  # the plum's pairing was passed on with a better look
+    assert matcher.outclaimed_goal(5, match, keep={1}) is None
+    matcher._inherited = {}
+    assert matcher.outclaimed_goal(5, match, keep={1, 4}) is None  # a placed holder keeps its goal
+    matcher.cfg = MatcherConfig(claim_margin=0.5)
+    assert matcher.outclaimed_goal(5, match, keep={1}) is None  # within the margin
+    matcher.cfg = MatcherConfig()
+    assert matcher.outclaimed_goal(5, match, keep={1}) is None  # off by default
+    # The claim rewrites the remembered pairing: the holder is unpaired, the claimant holds it.
+    labels = np.zeros((4, 4), np.int32)
+    matcher._previous = (0, labels, dict(match), {1: 1.6, 4: 1.11})
+    matcher.observe_claim(5, 8)
+    _, _, paired, claims = matcher._previous
+    assert paired == {1: 7, 4: None, 5: 8} and claims == {1: 1.6, 5: 1.57}
+
+
 def test_an_unmoved_object_keeps_its_last_pairing_to_a_goal_or_to_none():
     # rot-sel episode 9: the screwdriver (a non-target, left unpaired) lay still while a missed
     # grasp knocked the Rubik's cube away; re-paired from scratch it took the cube's goal.

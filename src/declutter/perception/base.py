@@ -75,6 +75,16 @@ class Matcher(ABC):
         it now; goals of ``keep`` (placed objects) stay theirs. Unchanged by default."""
         return match
 
+    def outclaimed_goal(self, instance: int, match: dict[int, int | None], keep: set[int]) -> int | None:
+        """The goal that unpaired ``instance`` of the last pairing (``match``) looks more like
+        than anything paired with it does, if any; goals of ``keep`` (placed objects) stay
+        theirs. None by default: the pairing stands."""
+        return None
+
+    def observe_claim(self, instance: int, goal: int) -> None:
+        """The caller gave ``goal`` to ``instance`` of the last observed pairing, and took it
+        from what was paired with it: the next :meth:`match` starts from that pairing."""
+
 
 def instance_ids(segmentation: np.ndarray) -> list[int]:
     return [int(i) for i in np.unique(segmentation) if i >= 0]

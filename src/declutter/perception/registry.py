@@ -21,7 +21,9 @@ SEGMENTERS = ("learned", "learned-v2", "learned-edge", "learned-network", "geome
 # ``learned-volume``: the learned matcher with session 36's volume cues: the volume penalty
 # (``MatcherConfig.volume_weight``) and successors of about a lost object's volume
 # (``TrackingConfig.volume_ratio``).
-LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume")
+# ``learned-claim``: the learned matcher that lets an object about to go to the bin take a goal
+# it looks more like than what holds it (``MatcherConfig.claim_margin``, session 39).
+LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume", "learned-claim")
 MATCHERS = (*LEARNED_MATCHERS, "oracle")
 
 
@@ -52,6 +54,7 @@ def make_matcher(name: str, weights: str | Path | None = None) -> Matcher:
         config = {
             "learned-flip": MatcherConfig(half_turn_shift_cells=15),
             "learned-volume": MatcherConfig(volume_weight=2.0, tracking=TrackingConfig(volume_ratio=2.5)),
+            "learned-claim": MatcherConfig(claim_margin=0.0),
         }.get(name)
         return LearnedMatcher(weights, config=config)
     if name == "oracle":

@@ -110,6 +110,11 @@ class MaskSource(ABC):
         it; None where it has no estimate."""
         return None
 
+    def claim_goal(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
+        """For unpaired ``obj``, about to go to the bin: the footprint of a goal it looks more like
+        than what is paired with it, now paired with it; None (the bin) where there is none."""
+        return None
+
     def off_workspace(self, obs: Observation, obj) -> bool:
         """Whether ``obj`` is a stray: an object seen off the workspace, which perception has not
         matched (it comes back onto the workspace first). False where masks are bodies."""
@@ -198,6 +203,12 @@ class SequencerInstanceMasks(MaskSource):
 
     def off_workspace(self, obs: Observation, obj) -> bool:
         return obj >= STRAY_BASE and self.sequencer.last_strays is not None
+
+    def claim_goal(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
+        claim = getattr(self.sequencer, "claim_goal", None)
+        if claim is None or claim(obj) is None:
+            return None
+        return self.goal_region(obs, obj, workspace)
 
     def edge_band(self) -> float:
         """``EDGE_BAND_M`` with a ``top_split`` segmenter: a padlock knocked to 4 mm inside the

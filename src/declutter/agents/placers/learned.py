@@ -96,6 +96,7 @@ class LearnedPlacer(Placer):
         self.last: dict = {}
         self.last_lifted: list = []
         self.last_unadopted: list = []  # lifted pieces whose goal the volume check refused
+        self.last_claimed = False  # the held object took a goal on its way to the bin (_claim_goal)
         self.last_left_behind = 0  # cells of the grasped instance that stayed on the table
 
     @classmethod
@@ -151,7 +152,7 @@ class LearnedPlacer(Placer):
                 action = replace(action, yaw=yaw)
         self._grasp = (view, action)
         self._obj, self._lift_checked, self.last_lifted = obj, self._stray is not None, []
-        self.last_unadopted = []
+        self.last_unadopted, self.last_claimed = [], False
         self._lifted_cells = None
         self.last_left_behind = 0
         self._tries, self._put_back_tried = 0, False
@@ -284,6 +285,17 @@ class LearnedPlacer(Placer):
             )
             self._maybe = any(self.masks.goal_region(obs, j, ws) is not None for j in suspects)
 
+    def _claim_goal(self, obs: Observation) -> bool:
+        """Whether the held object, unpaired, took a goal it looks more like than what holds it
+        (``MaskSource.claim_goal``): the bin cannot be undone."""
+        region = self.masks.claim_goal(obs, self._obj, self.policy.workspace)
+        if region is None or not region.any():
+            return False
+        self._region, self._matched = region, True
+        self._turn_prior = self.masks.goal_turn(obs, self._obj)
+        self.last_claimed = True
+        return True
+
     def _too_unlike_goal(self, obs: Observation, height: np.ndarray, mask: np.ndarray, region: np.ndarray) -> bool:
         """Whether the held object with a lifted piece (``mask`` on the grasp-time ``height``)
         differs in volume from the piece's goal object (``region``) by more than
@@ -355,7 +367,7 @@ class LearnedPlacer(Placer):
             else:
                 self._adopt_lifted(obs)
         view, grasp = self._grasp
-        if self._stray is None and not self._matched and not self._maybe:
+        if self._stray is None and not self._matched and not self._maybe and not self._claim_goal(obs):
             return Action("place_in_bin", info={"why": "matched to no goal object"})
         if self._tries and obs.last_outcome == "ik_failed" and self.last.get("to") == "buffer":
             self._failed_buffers.append((self.last["x"], self.last["y"]))  # the arm could not reach it
@@ -438,6 +450,8 @@ class LearnedPlacer(Placer):
         if d.to == "buffer":  # the hand keeps the grasp's offset from the centre (the anchor)
             self._last_buffer = (d.x, d.y) if anchor is None else (d.x - grasp.x + anchor[0], d.y - grasp.y + anchor[1])
         why = {} if self._matched else {"why": "unpaired while a goal is unfilled"}
+        if self.last_claimed:
+            why["claimed"] = True
         if d.to == "bin" and self._matched:  # a target with no free buffer
             return self._put_back(grasp, "no free buffer", goal_taken)
         if d.to == "bin":

@@ -208,6 +208,24 @@ class GraphSequencer(Sequencer):
             self._last_resort_tried.append(out[0][1])
         return [i for i, _ in out]
 
+    def claim_goal(self, i: int) -> int | None:
+        """The goal unpaired object ``i`` of the last decision, about to go to the bin, looks
+        more like than what holds it does (``Matcher.outclaimed_goal``), given to it in this
+        decision's pairing and the matcher's memory of it; None if none. Placed objects and
+        pieces of paired ones (``PerceivedScene.fragments``) keep what they have."""
+        scene = self.last_scene
+        if scene is None or i >= STRAY_BASE or i in scene.fragments:
+            return None
+        g = self.matcher.outclaimed_goal(i, scene.match, scene.done)
+        if g is None:
+            return None
+        for j, h in scene.match.items():
+            if h == g:
+                scene.match[j] = None
+        scene.match[i] = g
+        self.matcher.observe_claim(i, g)
+        return g
+
     def observe_carried(self, i: int, xy: tuple[float, float], goal_taken: bool = False) -> None:
         """Object ``i`` of the last decision was carried and set down with the grasp point over
         ``xy`` (world, m), off its goal if the placer found that ``goal_taken``: the matcher

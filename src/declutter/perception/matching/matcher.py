@@ -99,6 +99,14 @@ class MatcherConfig:
     # cells (15: 3 cm; ``rotation._settle_flip``); 0 leaves it off, as in Table 2's agent. The
     # ``learned-flip`` matcher turns it on (session 30).
     half_turn_shift_cells: int = 0
+    # Before the bin, an unpaired object that looks more like a goal than what is paired with it
+    # (raw similarity, or the look it inherited, plus this margin) takes that goal
+    # (:meth:`LearnedMatcher.outclaimed_goal`). The unmoved objects' prior (``still_bonus``) had
+    # kept a plum on a screwdriver's goal (similarity 1.11) while the screwdriver, uncovered
+    # since the first pairing, scored 1.57 against it and went to the bin (rot-clutter-sel
+    # episode 37, session 39). None leaves it off, as in Table 2's agent; ``learned-claim``
+    # sets 0.
+    claim_margin: float | None = None
 
 
 class LearnedMatcher(Matcher):
@@ -361,6 +369,46 @@ class LearnedMatcher(Matcher):
                 out[i] = g
                 rows.remove(r)
         return out
+
+    def outclaimed_goal(self, instance: int, match: dict[int, int | None], keep: set[int]) -> int | None:
+        margin = self.cfg.claim_margin
+        sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
+        if margin is None or sim is None or instance not in c_ids or match.get(instance) is not None:
+            return None
+        col = {i: k for k, i in enumerate(c_ids)}
+        held = {match.get(i) for i in keep}
+        best = None
+        for r, g in enumerate(g_ids):
+            mine = float(sim[r, col[instance]])
+            holders = [j for j, h in match.items() if h == g]
+            if g in held or not holders or mine < self.model.config.min_similarity:
+                continue  # a goal nothing holds is the leftovers' (``pair_leftovers``)
+            looks = [
+                max(float(sim[r, col[j]]) if j in col else -np.inf, self._inherited.get((g, j), -np.inf))
+                for j in holders
+            ]
+            gap = mine - max(looks) - margin
+            if gap > 0 and (best is None or gap > best[0]):
+                best = (gap, g)
+        return None if best is None else best[1]
+
+    def observe_claim(self, instance: int, goal: int) -> None:
+        """The previous pairing's holders of ``goal`` are unpaired, and ``instance`` claims it
+        with its own look: once set down, its successor inherits the goal (``_inherit``), and an
+        unmoved holder loses ``still_bonus``."""
+        if self._previous is None:
+            return
+        key, labels, paired, claims = self._previous
+        paired, claims = dict(paired), dict(claims)
+        for j, h in paired.items():
+            if h == goal:
+                paired[j] = None
+                claims.pop(j, None)
+        sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
+        if sim is not None and goal in g_ids and instance in c_ids:
+            claims[instance] = float(sim[list(g_ids).index(goal), list(c_ids).index(instance)])
+        paired[instance] = goal
+        self._previous = (key, labels, paired, claims)
 
     def pair_leftovers(self, leftovers: list[int], goals: list[int]) -> dict[int, int]:
         sim, g_ids, c_ids = (self.last.get(k) for k in ("similarity", "goal_ids", "ids"))
