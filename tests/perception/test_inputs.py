@@ -130,16 +130,19 @@ def test_top_split_judges_an_object_past_the_edge_by_its_top_surface(world):
     model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
     inside = world.add_object(model, 0.5, 0.0, 0.0)
     past = world.add_object(model, 0.225, -0.27, 0.0)  # its centre 1.9 cm / 1.4 cm past the edges
+    # On the far edge, its top past the 5 mm margin but beyond the strays' reach (x <= 0.74 m),
+    # as the plum of rot episode 86: kept, as the 2 cm rule keeps it.
+    far = world.add_object(model, 0.757, 0.0, 0.0)
     world.settle()
     image = world.render()
     seg = image.segmentation
-    labels = np.where(np.isin(seg, [inside, past]), seg, -1).astype(np.int32)
+    labels = np.where(np.isin(seg, [inside, past, far]), seg, -1).astype(np.int32)
     bounds = world.cfg.workspace.bounds
     args = (labels, image.depth, image.intrinsics, image.extrinsics, bounds)
     kept, strays = split_by_workspace(*args)
-    assert set(np.unique(seg[kept >= 0])) == {inside, past} and strays.max() == -1
+    assert set(np.unique(seg[kept >= 0])) == {inside, past, far} and strays.max() == -1
     kept, strays = split_by_workspace(*args, top_split=True)
-    assert set(np.unique(seg[kept >= 0])) == {inside} and set(np.unique(seg[strays >= 0])) == {past}
+    assert set(np.unique(seg[kept >= 0])) == {inside, far} and set(np.unique(seg[strays >= 0])) == {past}
 
 
 def test_downsampled_colour_is_the_truncated_block_mean():

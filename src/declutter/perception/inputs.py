@@ -107,6 +107,10 @@ TOP_SHARE = 0.8
 TOP_MARGIN = 0.005
 
 
+def _within(bounds: np.ndarray, x: float, y: float, margin: float) -> bool:
+    return bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin
+
+
 def split_by_workspace(
     labels: np.ndarray,
     depth: np.ndarray,
@@ -123,9 +127,10 @@ def split_by_workspace(
     in the bin and not on the robot.
 
     ``top_split``: judged by the median of the top surface's points instead, widened by
-    ``TOP_MARGIN`` only. The 2 cm margin kept a Rubik's cube knocked 3.5 cm past the workspace's
-    corner on it; its heightmap showed 6 of its cells, no part could act on it, and as no
-    stray it was never binned (rot-clutter-sel episode 65, session 38)."""
+    ``TOP_MARGIN`` only, where that makes it a stray within reach (otherwise the 2 cm rule
+    stands). The 2 cm margin kept a Rubik's cube knocked 3.5 cm past the workspace's corner
+    on it; its heightmap showed 6 of its cells, no part could act on it, and as no stray it
+    was never binned (rot-clutter-sel episode 65, session 38)."""
     remap = np.full(int(labels.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
     stray = remap.copy()
     k = m = 0
@@ -134,22 +139,27 @@ def split_by_workspace(
     for i, pixels in pixels_by_instance(np.where(depth > 0, labels, -1)).items():
         pts = depth_to_points(depth, intrinsics, extrinsics, pixels=pixels)  # its readings only
         x, y = np.median(pts[:, 0]), np.median(pts[:, 1])
-        wide = margin
+        on = _within(bounds, x, y, margin)
         if top_split:
             top = pts[pts[:, 2] >= TOP_SHARE * np.percentile(pts[:, 2], 95)]
             if len(top):
                 x, y = np.median(top[:, 0]), np.median(top[:, 1])
-            wide = TOP_MARGIN
-        if bounds[0, 0] - wide <= x <= bounds[0, 1] + wide and bounds[1, 0] - wide <= y <= bounds[1, 1] + wide:
-            remap[i + 1] = k
-            k += 1
-        elif (
+        may_stray = (
             rx0 <= x <= rx1
             and ry0 <= y <= ry1
             and not (bx0 <= x <= bx1 and by0 <= y <= by1)
             and 0.0 < np.median(pts[:, 2]) < STRAY_MAX_Z
             and len(pixels) >= STRAY_MIN_PIXELS
-        ):
+        )
+        if top_split:
+            # Past the far edge, beyond the strays' reach, the old rule's object stays one: a
+            # plum that rolled off its goal to x = 0.76 m was no stray there, and the episode
+            # ended with it left (rot episode 86, session 39).
+            on = _within(bounds, x, y, TOP_MARGIN) or (on and not may_stray)
+        if on:
+            remap[i + 1] = k
+            k += 1
+        elif may_stray:
             stray[i + 1] = m
             m += 1
     index = np.maximum(labels, -1) + 1  # any negative label is background
