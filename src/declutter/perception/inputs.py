@@ -152,9 +152,9 @@ def split_by_workspace(
             and len(pixels) >= STRAY_MIN_PIXELS
         )
         if top_split:
-            # Past the far edge, beyond the strays' reach, the old rule's object stays one: a
-            # plum that rolled off its goal to x = 0.76 m was no stray there, and the episode
-            # ended with it left (rot episode 86, session 39).
+            # What the 2 cm rule keeps stays on the workspace unless it is a stray within reach:
+            # a plum that rolled off its goal to x = 0.76 m, past the strays' reach, was
+            # neither, and the episode ended with it left there (rot episode 86, session 39).
             on = _within(bounds, x, y, TOP_MARGIN) or (on and not may_stray)
         if on:
             remap[i + 1] = k
