@@ -104,6 +104,30 @@ def test_learned_edge_is_the_learned_segmenter_with_the_top_split_and_grids_foll
     assert SequencerInstanceMasks(_Sequencer(edge)).edge_band() == EDGE_BAND_M
 
 
+def test_the_top_split_judges_the_current_image_only(monkeypatch):
+    """Goal objects stand on the workspace: the goal image keeps the 2 cm rule (a spoon near the
+    edge was cut from the goal by its top surface, rot episode 49)."""
+    from declutter.agents.base import Observation
+    from declutter.perception import inputs
+    from declutter.perception.registry import make_segmenter
+
+    seen = []
+
+    def split(labels, *args, top_split=False, **kwargs):
+        seen.append(top_split)
+        return labels, np.full_like(labels, -1)
+
+    monkeypatch.setattr(inputs, "split_by_workspace", split)
+    edge = make_segmenter("learned-edge")
+    monkeypatch.setattr(edge, "segment_image", lambda *a: np.zeros((8, 8), np.int32))
+    img, depth = np.zeros((8, 8, 3), np.uint8), np.ones((8, 8), np.float32)
+    obs = Observation(img, depth, img, depth, np.eye(3), np.eye(4), holding=False)
+    edge.reset()
+    edge.segment_goal(obs)
+    edge.segment_current(obs)
+    assert seen == [False, True]
+
+
 def test_the_flip_and_volume_matchers_differ_only_in_their_own_setting():
     from dataclasses import replace
 

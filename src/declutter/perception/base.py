@@ -126,12 +126,15 @@ class ImageSegmenter(Segmenter):
     def segment(self, rgb, depth, intrinsics, extrinsics) -> np.ndarray:
         return self._split(rgb, depth, intrinsics, extrinsics)[0]
 
-    def _split(self, rgb, depth, intrinsics, extrinsics) -> tuple[np.ndarray, np.ndarray]:
+    def _split(
+        self, rgb, depth, intrinsics, extrinsics, top_split: bool | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         from declutter.perception.inputs import check_rgbd, split_by_workspace
 
         rgb, depth = check_rgbd(rgb, depth)
         labels = self.segment_image(rgb, depth, intrinsics, extrinsics)
-        return split_by_workspace(labels, depth, intrinsics, extrinsics, self.bounds, top_split=self.top_split)
+        top = self.top_split if top_split is None else top_split
+        return split_by_workspace(labels, depth, intrinsics, extrinsics, self.bounds, top_split=top)
 
     def segment_current(self, obs: Observation) -> np.ndarray:
         if obs.rgb is None or obs.depth is None:
@@ -142,5 +145,9 @@ class ImageSegmenter(Segmenter):
     def segment_goal(self, obs: Observation) -> np.ndarray:
         key = hash(obs.goal_depth.tobytes())
         if self._goal[0] != key:
-            self._goal = (key, self.segment(obs.goal_rgb, obs.goal_depth, obs.intrinsics, obs.extrinsics))
+            # Goal objects stand on the workspace, so the goal image keeps the 2 cm rule: judged
+            # by its top surface, a spoon whose goal lay 3.6 cm inside the edge was cut from the
+            # goal, and the spoon went to the bin (rot episode 49, learned-edge, session 39).
+            labels, _ = self._split(obs.goal_rgb, obs.goal_depth, obs.intrinsics, obs.extrinsics, top_split=False)
+            self._goal = (key, labels)
         return self._goal[1]
