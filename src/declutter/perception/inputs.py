@@ -111,6 +111,20 @@ def _within(bounds: np.ndarray, x: float, y: float, margin: float) -> bool:
     return bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin
 
 
+def _stray_within_reach(x: float, y: float, pts: np.ndarray, n_pixels: int) -> bool:
+    """Whether an instance off the workspace, its median at (x, y), is a stray to bring back:
+    on the table within ``STRAY_REACH``, not in the bin, not the arm reaching over it."""
+    (rx0, rx1), (ry0, ry1) = STRAY_REACH
+    (bx0, bx1), (by0, by1) = STRAY_BIN
+    return bool(
+        rx0 <= x <= rx1
+        and ry0 <= y <= ry1
+        and not (bx0 <= x <= bx1 and by0 <= y <= by1)
+        and 0.0 < np.median(pts[:, 2]) < STRAY_MAX_Z
+        and n_pixels >= STRAY_MIN_PIXELS
+    )
+
+
 def split_by_workspace(
     labels: np.ndarray,
     depth: np.ndarray,
@@ -134,8 +148,6 @@ def split_by_workspace(
     remap = np.full(int(labels.max(initial=-1)) + 2, -1, dtype=np.int32)  # label + 1 -> new id
     stray = remap.copy()
     k = m = 0
-    (rx0, rx1), (ry0, ry1) = STRAY_REACH
-    (bx0, bx1), (by0, by1) = STRAY_BIN
     for i, pixels in pixels_by_instance(np.where(depth > 0, labels, -1)).items():
         pts = depth_to_points(depth, intrinsics, extrinsics, pixels=pixels)  # its readings only
         x, y = np.median(pts[:, 0]), np.median(pts[:, 1])
@@ -144,22 +156,15 @@ def split_by_workspace(
             top = pts[pts[:, 2] >= TOP_SHARE * np.percentile(pts[:, 2], 95)]
             if len(top):
                 x, y = np.median(top[:, 0]), np.median(top[:, 1])
-        may_stray = (
-            rx0 <= x <= rx1
-            and ry0 <= y <= ry1
-            and not (bx0 <= x <= bx1 and by0 <= y <= by1)
-            and 0.0 < np.median(pts[:, 2]) < STRAY_MAX_Z
-            and len(pixels) >= STRAY_MIN_PIXELS
-        )
         if top_split:
             # What the 2 cm rule keeps stays on the workspace unless it is a stray within reach:
             # a plum that rolled off its goal to x = 0.76 m, past the strays' reach, was
             # neither, and the episode ended with it left there (rot episode 86, session 39).
-            on = _within(bounds, x, y, TOP_MARGIN) or (on and not may_stray)
+            on = _within(bounds, x, y, TOP_MARGIN) or (on and not _stray_within_reach(x, y, pts, len(pixels)))
         if on:
             remap[i + 1] = k
             k += 1
-        elif may_stray:
+        elif _stray_within_reach(x, y, pts, len(pixels)):
             stray[i + 1] = m
             m += 1
     index = np.maximum(labels, -1) + 1  # any negative label is background
