@@ -36,7 +36,9 @@ def _scene():
 def _placer(scene) -> LearnedPlacer:
     """The shipped placer, its masks from a sequencer that perceived ``scene``."""
     cfg = SimpleNamespace(workspace=WorkspaceConfig())
-    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=None, cfg=cfg)
+    sequencer = SimpleNamespace(
+        last_scene=scene, uses_ground_truth=False, matcher=None, cfg=cfg, claim_goal=lambda i: None
+    )
     placer = LearnedPlacer(
         PlacePolicy.from_pretrained(placer_module.DEFAULT_WEIGHTS), SequencerInstanceMasks(sequencer)
     )
@@ -117,7 +119,9 @@ def _volume_placer(scene, held_height: float) -> tuple[LearnedPlacer, Observatio
     scene.height[scene.current == 1] = held_height
     cfg = SimpleNamespace(workspace=WorkspaceConfig())
     matcher = SimpleNamespace(cfg=SimpleNamespace(volume_weight=2.0, volume_tolerance=2.5))
-    sequencer = SimpleNamespace(last_scene=scene, uses_ground_truth=False, matcher=matcher, cfg=cfg)
+    sequencer = SimpleNamespace(
+        last_scene=scene, uses_ground_truth=False, matcher=matcher, cfg=cfg, claim_goal=lambda i: None
+    )
     masks = SequencerInstanceMasks(sequencer)
     assert masks.adopt_volume_ratio() == 2.5
     placer = LearnedPlacer(PlacePolicy.from_pretrained(placer_module.DEFAULT_WEIGHTS), masks)

@@ -205,8 +205,7 @@ class SequencerInstanceMasks(MaskSource):
         return obj >= STRAY_BASE and self.sequencer.last_strays is not None
 
     def claim_goal(self, obs: Observation, obj, workspace: WorkspaceConfig) -> np.ndarray | None:
-        claim = getattr(self.sequencer, "claim_goal", None)
-        if claim is None or claim(obj) is None:
+        if self.sequencer.claim_goal(obj) is None:
             return None
         return self.goal_region(obs, obj, workspace)
 
