@@ -33,3 +33,15 @@ def test_the_demo_runs_the_learned_agent_by_default():
     from declutter.cli.main import build_parser
 
     assert build_parser().parse_args(["demo"]).agent == "learned"
+
+
+@pytest.mark.parametrize("command", ["eval", "eval-perception"])
+def test_help_names_every_registered_segmenter_and_matcher(command, capsys, monkeypatch):
+    monkeypatch.setenv("COLUMNS", "1000")  # no line breaks inside hyphenated names
+    from declutter.perception.registry import LEARNED_MATCHERS, MATCHERS, SEGMENTERS
+
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for name in (*SEGMENTERS, *(MATCHERS if command == "eval" else LEARNED_MATCHERS)):
+        assert f"{name} (" in text, name

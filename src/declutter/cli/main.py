@@ -10,6 +10,7 @@ import threading
 from pathlib import Path
 
 from declutter.agents.registry import AGENTS
+from declutter.perception.registry import MATCHER_HELP, MATCHERS, SEGMENTER_HELP, SEGMENTERS, describe
 from declutter.simulation.objects import ObjectSetError, resolve_objects
 from declutter.tasks.settings import SETTINGS, get_setting
 
@@ -58,7 +59,6 @@ def _check_sequencer(name: str | None) -> None:
 
 def _check_perception(sequencer, segmenter, matcher) -> None:
     from declutter.agents.registry import resolve_parts
-    from declutter.perception.registry import MATCHERS, SEGMENTERS
 
     if segmenter is not None and segmenter not in SEGMENTERS:
         raise CliError(f"unknown segmenter {segmenter!r}; choose from {', '.join(SEGMENTERS)}")
@@ -283,12 +283,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument(
         "--segmenter",
         default=None,
-        help="learned, learned-network (no depth split), geometric or oracle (brings the exact-ged sequencer)",
+        help=describe(SEGMENTERS, SEGMENTER_HELP),
     )
     ev.add_argument(
         "--matcher",
         default=None,
-        help="learned, learned-flip (half-turn check) or oracle (default: learned unless the segmenter is oracle)",
+        help=describe(MATCHERS, MATCHER_HELP),
     )
     ev.add_argument(
         "--grasper", default=None, help="oracle (default), learned (push/grasp Q-network) or heuristic (depth only)"

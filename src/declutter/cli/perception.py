@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from declutter.cli.main import CliError, _check_objects, _setting, _writable_dir
+from declutter.perception.registry import LEARNED_MATCHERS, MATCHER_HELP, SEGMENTER_HELP, SEGMENTERS, describe
 
 
 def cmd_data(args) -> None:
@@ -39,11 +40,9 @@ def register(sub) -> None:
     ep.add_argument(
         "--segmenter",
         default="learned",
-        help="learned, learned-network (no depth split), geometric, oracle, or a comma-separated list",
+        help=describe(SEGMENTERS, SEGMENTER_HELP) + ", or a comma-separated list",
     )
-    ep.add_argument(
-        "--matcher", default="learned", help="learned or learned-flip (half-turn check in the turn estimate)"
-    )
+    ep.add_argument("--matcher", default="learned", help=describe(LEARNED_MATCHERS, MATCHER_HELP))
     ep.add_argument("--seed", type=int, default=0)
     ep.add_argument("--clean", action="store_true", help="no depth noise (default: D415-like noise on both images)")
     ep.add_argument("--out", default="runs/perception/eval")
@@ -86,7 +85,6 @@ def cmd_train_perception(args) -> None:
 def cmd_eval_perception(args) -> None:
     from declutter.evaluation.perception import eval_perception, perception_markdown
     from declutter.evaluation.runner import atomic_write, dumps
-    from declutter.perception.registry import LEARNED_MATCHERS, SEGMENTERS
 
     names = args.segmenter.split(",")
     for n in names:

@@ -25,6 +25,28 @@ SEGMENTERS = ("learned", "learned-v2", "learned-edge", "learned-network", "geome
 # it looks more like than what holds it (``MatcherConfig.claim_margin``, session 39).
 LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume", "learned-claim")
 MATCHERS = (*LEARNED_MATCHERS, "oracle")
+# One line each for ``--help``: the commands list every name registered here.
+SEGMENTER_HELP = {
+    "learned": "default",
+    "learned-v2": "session 29's weights",
+    "learned-edge": "instances lie where their top surface does",
+    "learned-network": "no depth split",
+    "geometric": "no learning",
+    "oracle": "simulator masks; brings the exact-ged sequencer",
+}
+MATCHER_HELP = {
+    "learned": "default",
+    "learned-flip": "half-turn check in the turn estimate",
+    "learned-volume": "volume cues",
+    "learned-claim": "an object bound for the bin may take a goal it looks more like",
+    "oracle": "simulator identities; the default with the oracle segmenter",
+}
+
+
+def describe(names, notes: dict[str, str]) -> str:
+    """``a (note), b (note) or c (note)``, for a command's help."""
+    parts = [f"{n} ({notes[n]})" for n in names]
+    return ", ".join(parts[:-1]) + " or " + parts[-1] if len(parts) > 1 else parts[0]
 
 
 def make_segmenter(name: str, weights: str | Path | None = None) -> Segmenter:
