@@ -94,3 +94,20 @@ def test_place_in_bin_lands_in_the_tray(world):
     result = prim.place_in_bin()
     world.settle()
     assert result.success and world.in_bin(body) and not prim.holding()
+
+
+def test_an_object_through_the_table_ends_the_episode_but_one_off_its_edge_does_not(world):
+    from declutter.simulation.world import PhysicsBlowUp
+
+    world.reset_scene()
+    model = resolve_objects("test")[0]
+    (hx, _, _), (cx, cy) = world.cfg.table_half_extents, world.cfg.table_center
+    off_edge = world.add_object(model, cx + hx + 0.05, cy, 0.0)
+    world.p.resetBasePositionAndOrientation(off_edge, [cx + hx + 0.05, cy, -0.3], [0, 0, 0, 1])
+    for _ in range(96):
+        world.step()  # falling beside the table: no blow-up
+    through = world.add_object(model, 0.5, 0.0, 0.0)
+    world.p.resetBasePositionAndOrientation(through, [0.5, 0.0, -0.2], [0, 0, 0, 1])
+    with pytest.raises(PhysicsBlowUp, match="through the table"):
+        for _ in range(96):
+            world.step()

@@ -70,6 +70,9 @@ class WorldConfig:
     object_spinning_friction: float = 0.002
 
 
+TUNNEL_MARGIN = 0.03  # m inside the table's edges where nothing below the surface fell off it
+
+
 class PhysicsBlowUp(RuntimeError):
     """An object moved faster than any real object on a table could."""
 
@@ -159,9 +162,15 @@ class World:
             self.check_blow_up()
 
     def check_blow_up(self) -> None:
-        """An object moving impossibly fast; one that fell off the table is in free fall, not that."""
+        """An object moving impossibly fast, or below the table well inside its edges: pressed
+        into the table, it went through it (a soup can under a place nearby, rot-clutter-sel
+        episode 73, fell on for the rest of the episode, which could not end well). One that
+        fell off the table's edge is in free fall, not that."""
         for body in self.objects:
             if self.lost(body):
+                if self.under_table(body):
+                    x, y = self.pose(body)[0][:2]
+                    raise PhysicsBlowUp(f"body {body} went through the table at ({x:.2f}, {y:.2f})")
                 continue
             v, _ = self.p.getBaseVelocity(body)
             if not all(math.isfinite(c) for c in v) or np.linalg.norm(v) > self.cfg.max_speed:
@@ -230,6 +239,13 @@ class World:
         """Fell off the table (below its surface)."""
         pos, _ = self.pose(body)
         return bool(pos[2] < -0.05)
+
+    def under_table(self, body: int, margin: float = TUNNEL_MARGIN) -> bool:
+        """Lies over the table's footprint, ``margin`` inside its edges (an object falling off
+        an edge is past it)."""
+        x, y = self.pose(body)[0][:2]
+        (hx, hy, _), (cx, cy) = self.cfg.table_half_extents, self.cfg.table_center
+        return abs(x - cx) <= hx - margin and abs(y - cy) <= hy - margin
 
     def contacts_with_arm(self) -> list[int]:
         """Bodies touching the arm links other than the hand and fingers (a collision)."""
