@@ -168,7 +168,7 @@ class World:
         fell off the table's edge is in free fall, not that."""
         for body in self.objects:
             if self.lost(body):
-                if self.under_table(body):
+                if self.within_table_footprint(body):
                     x, y = self.pose(body)[0][:2]
                     raise PhysicsBlowUp(f"body {body} went through the table at ({x:.2f}, {y:.2f})")
                 continue
@@ -240,8 +240,8 @@ class World:
         pos, _ = self.pose(body)
         return bool(pos[2] < -0.05)
 
-    def under_table(self, body: int, margin: float = TUNNEL_MARGIN) -> bool:
-        """Lies over the table's footprint, ``margin`` inside its edges (an object falling off
+    def within_table_footprint(self, body: int, margin: float = TUNNEL_MARGIN) -> bool:
+        """Its centre lies over the table, ``margin`` inside its edges (an object falling off
         an edge is past it)."""
         x, y = self.pose(body)[0][:2]
         (hx, hy, _), (cx, cy) = self.cfg.table_half_extents, self.cfg.table_center
