@@ -142,7 +142,11 @@ def test_copies_of_a_model_are_interchangeable(world, target_at, other_at, compl
     assert is_complete(world, ep) is complete
     m = episode_metrics(world, ep)
     assert m.completed is complete and m.non_targets == 1
-    assert bool(unfinished_objects(world, ep)) is not complete
+    left = unfinished_objects(world, ep)
+    assert bool(left) is not complete
+    at = [list(world.pose(b)[0][:2]) for b in ep.bodies]
+    for obj in left:  # where it ended, for the failure census
+        assert any(obj["xy_m"] == pytest.approx(xy, abs=1e-3) for xy in at)
     if other_at == "goal":
         assert m.position_error_cm < 2.0  # the copy on the goal is the one judged
 
