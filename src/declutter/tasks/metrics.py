@@ -252,9 +252,8 @@ def unfinished_objects(world: World, ep: Episode) -> list[dict]:
                 "in_workspace": world.in_workspace(who),
                 "in_bin": world.in_bin(who),
                 "height_m": round(float(world.pose(who)[0][2]), 3),  # high up: hanging in the open hand
-                "xy_m": [
-                    round(float(v), 3) for v in world.pose(who)[0][:2]
-                ],  # where it ended: off the workspace, by the bin or the base
+                # Where it ended: off the workspace, by the bin or by the robot's base.
+                "xy_m": [round(float(v), 3) for v in world.pose(who)[0][:2]],
             }
         )
     return out
