@@ -152,19 +152,23 @@ def split_by_workspace(
         pts = depth_to_points(depth, intrinsics, extrinsics, pixels=pixels)  # its readings only
         x, y = np.median(pts[:, 0]), np.median(pts[:, 1])
         on = _within(bounds, x, y, margin)
+        is_stray = None  # decided once, where needed
         if top_split:
             top = pts[pts[:, 2] >= TOP_SHARE * np.percentile(pts[:, 2], 95)]
             if len(top):
                 x, y = np.median(top[:, 0]), np.median(top[:, 1])
-        if top_split:
             # What the 2 cm rule keeps stays on the workspace unless it is a stray within reach:
             # a plum that rolled off its goal to x = 0.76 m, past the strays' reach, was
             # neither, and the episode ended with it left there (rot episode 86, session 39).
-            on = _within(bounds, x, y, TOP_MARGIN) or (on and not _stray_within_reach(x, y, pts, len(pixels)))
+            if not _within(bounds, x, y, TOP_MARGIN):
+                is_stray = _stray_within_reach(x, y, pts, len(pixels))
+                on = on and not is_stray
+            else:
+                on = True
         if on:
             remap[i + 1] = k
             k += 1
-        elif _stray_within_reach(x, y, pts, len(pixels)):
+        elif is_stray if is_stray is not None else _stray_within_reach(x, y, pts, len(pixels)):
             stray[i + 1] = m
             m += 1
     index = np.maximum(labels, -1) + 1  # any negative label is background

@@ -243,6 +243,7 @@ def unfinished_objects(world: World, ep: Episode) -> list[dict]:
         if not (unfilled or stray):
             continue
         who = fillers[body] if unfilled else body
+        pos = world.pose(who)[0]
         out.append(
             {
                 "object": model.name,
@@ -251,9 +252,9 @@ def unfinished_objects(world: World, ep: Episode) -> list[dict]:
                 "lost": world.lost(who),
                 "in_workspace": world.in_workspace(who),
                 "in_bin": world.in_bin(who),
-                "height_m": round(float(world.pose(who)[0][2]), 3),  # high up: hanging in the open hand
+                "height_m": round(float(pos[2]), 3),  # high up: hanging in the open hand
                 # Where it ended: off the workspace, by the bin or by the robot's base.
-                "xy_m": [round(float(v), 3) for v in world.pose(who)[0][:2]],
+                "xy_m": [round(float(v), 3) for v in pos[:2]],
             }
         )
     return out
