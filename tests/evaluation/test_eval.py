@@ -44,3 +44,22 @@ def test_graph_sequencer_runs_a_physical_episode(tmp_path):
     assert rec["planning_steps"] >= 1 and "failure" in rec
     assert s["parts"]["sequencer"] == "exact-ged" and "sequencer" not in s["parts"]["ground_truth"]
     assert s["parts"]["segmenter"] == "oracle" and "segmenter" in s["parts"]["ground_truth"]
+
+
+def test_a_resumed_run_keeps_only_records_of_the_parts_it_runs():
+    """``learned`` meant other parts before session 41: its old records are not resumed into a
+    run of today's defaults, while a record naming the same parts explicitly is."""
+    from declutter.agents.registry import describe_parts
+    from declutter.evaluation.runner import run_filter
+
+    old = {"seed": 0, "setting": "rot", "agent": "learned"}  # written before records carried parts
+    plain = run_filter("rot", 0, "learned", (None,) * 5)
+    assert not plain(old)
+    assert plain({**old, "parts": describe_parts("learned")})
+    assert not plain({**old, "seed": 1, "parts": describe_parts("learned")})
+    old_parts = run_filter("rot", 0, "learned", (None, "learned", "learned", None, None))
+    assert not old_parts(old)  # another label, though the same parts
+    explicit = {"seed": 0, "setting": "rot", "agent": "learned+seg-learned-edge+match-learned-claim"}
+    assert run_filter("rot", 0, "learned", (None, "learned-edge", "learned-claim", None, None))(explicit)
+    edge_only = {**explicit, "agent": "learned+seg-learned-edge"}  # ran the old default matcher
+    assert not run_filter("rot", 0, "learned", (None, "learned-edge", None, None, None))(edge_only)

@@ -13,13 +13,18 @@ from declutter.agents.base import Agent
 
 AGENTS = ("oracle", "learned")
 # ``--agent learned``: every part learned from our own data; a part flag swaps one part back.
+# Since session 41 its perception is ``learned-edge`` + ``learned-claim`` (README, "Learned
+# agent figures": rot-clutter-sel 51 and 53 of 100 with them, 38 without).
 LEARNED_PARTS = {
     "sequencer": "simgnn",
-    "segmenter": "learned",
-    "matcher": "learned",
+    "segmenter": "learned-edge",
+    "matcher": "learned-claim",
     "grasper": "learned",
     "placer": "learned",
 }
+# What ``--agent learned`` ran before session 41. Records written then carry no ``parts``;
+# ``declutter eval`` resumes one only if its label meant the parts asked for now.
+LEARNED_PARTS_BEFORE_S41 = {**LEARNED_PARTS, "segmenter": "learned", "matcher": "learned"}
 GRASPERS = ("oracle", "learned", "heuristic")
 PLACERS = ("oracle", "learned")
 
@@ -145,13 +150,20 @@ def make_agent(
 
 
 def describe_parts(
-    name: str, sequencer: str | None = None, segmenter: str | None = None, matcher=None, grasper=None, placer=None
+    name: str,
+    sequencer: str | None = None,
+    segmenter: str | None = None,
+    matcher=None,
+    grasper=None,
+    placer=None,
+    defaults: dict | None = None,
 ) -> dict:
-    """Which implementation each part runs and which parts read ground truth, for reports."""
+    """Which implementation each part runs and which parts read ground truth, for reports;
+    ``defaults``: the learned agent's parts where none is named (``LEARNED_PARTS``)."""
     if name not in AGENTS:
         raise ValueError(f"unknown agent {name!r}; choose from {', '.join(AGENTS)}")
     sequencer, segmenter, matcher, grasper, placer = _with_defaults(
-        name, sequencer, segmenter, matcher, grasper, placer
+        name, sequencer, segmenter, matcher, grasper, placer, defaults
     )
     seq, seg, match = resolve_parts(sequencer, segmenter, matcher)
     grasp = grasper or "oracle"
@@ -165,9 +177,10 @@ def describe_parts(
     return parts
 
 
-def _with_defaults(name, sequencer, segmenter, matcher, grasper, placer) -> tuple:
+def _with_defaults(name, sequencer, segmenter, matcher, grasper, placer, defaults: dict | None = None) -> tuple:
     """The parts that run: for ``learned``, the learned part wherever none is named."""
     given = (sequencer, segmenter, matcher, grasper, placer)
     if name != "learned":
         return given
-    return tuple(v if v is not None else LEARNED_PARTS[k] for k, v in zip(LEARNED_PARTS, given))
+    defaults = LEARNED_PARTS if defaults is None else defaults
+    return tuple(v if v is not None else defaults[k] for k, v in zip(LEARNED_PARTS, given))

@@ -7,11 +7,12 @@ import math
 import os
 import statistics
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from tqdm import tqdm
 
-from declutter.agents.registry import agent_label, describe_parts, make_agent
+from declutter.agents.registry import LEARNED_PARTS_BEFORE_S41, agent_label, describe_parts, make_agent
 from declutter.evaluation.episode import EpisodeJob, run_episode
 from declutter.evaluation.executor import make_executor
 from declutter.simulation.objects import resolve_objects
@@ -27,11 +28,13 @@ def _run_job(job: EpisodeJob) -> dict:
     if _WORKER.get("key") != key:
         agent = make_agent(job.agent, job.sequencer, job.segmenter, job.matcher, job.grasper, job.placer)
         _WORKER.update(key=key, agent=agent, pool=resolve_objects(job.objects))
+    # A label such as ``learned`` names other parts once the defaults change: records say which ran.
+    parts = describe_parts(job.agent, job.sequencer, job.segmenter, job.matcher, job.grasper, job.placer)
     try:
-        return run_episode(_WORKER["world"], _WORKER["agent"], job.setting, _WORKER["pool"], job.seed, job.index)
+        record = run_episode(_WORKER["world"], _WORKER["agent"], job.setting, _WORKER["pool"], job.seed, job.index)
     except Exception as exc:  # a broken episode is recorded; the run goes on
         _WORKER.pop("world").close()
-        return {
+        record = {
             "setting": job.setting.name,
             "seed": job.seed,
             "episode": job.index,
@@ -40,6 +43,23 @@ def _run_job(job: EpisodeJob) -> dict:
             "failure": "error",
             "detail": f"{type(exc).__name__}: {exc}",
         }
+    return {**record, "parts": parts}
+
+
+def run_filter(setting: str, seed: int, agent: str, flags: tuple) -> Callable[[dict], bool]:
+    """Whether a record in a results file belongs to the run of ``agent`` with part ``flags``
+    (sequencer, segmenter, matcher, grasper, placer) that resumes it: the same setting, seed,
+    label and parts. A record written before records carried their parts ran what its label
+    meant then (``LEARNED_PARTS_BEFORE_S41``)."""
+    name = agent_label(agent, *flags)
+    wanted = describe_parts(agent, *flags)
+    before = describe_parts(agent, *flags, defaults=LEARNED_PARTS_BEFORE_S41)
+
+    def belongs(r: dict) -> bool:
+        same_run = r.get("seed") == seed and r.get("setting") == setting and r.get("agent", name) == name
+        return same_run and r.get("parts", before) == wanted
+
+    return belongs
 
 
 def read_episodes(path: Path) -> list[dict]:
@@ -150,15 +170,11 @@ def evaluate(
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
     name = agent_label(agent, sequencer, segmenter, matcher, grasper, placer)
-    existing = resume_jsonl(
-        path, lambda r: r.get("seed") == seed and r.get("setting") == setting.name and r.get("agent", name) == name
-    )
+    flags = (sequencer, segmenter, matcher, grasper, placer)
+    wanted = describe_parts(agent, *flags)
+    existing = resume_jsonl(path, run_filter(setting.name, seed, agent, flags))
     done = {r["episode"] for r in existing}
-    jobs = [
-        EpisodeJob(setting, seed, i, agent, objects, sequencer, segmenter, matcher, grasper, placer)
-        for i in range(episodes)
-        if i not in done
-    ]
+    jobs = [EpisodeJob(setting, seed, i, agent, objects, *flags) for i in range(episodes) if i not in done]
     records = existing[:]
 
     def postfix(new):
@@ -168,12 +184,7 @@ def evaluate(
     with tqdm(total=episodes, initial=len(done), desc=setting.name, disable=not progress) as bar:
         records += append_results(path, _run_job, jobs, workers, bar, postfix)
     records = sorted((r for r in records if r["episode"] < episodes), key=lambda r: r["episode"])
-    parts = {
-        "agent": agent,
-        "objects": objects,
-        **describe_parts(agent, sequencer, segmenter, matcher, grasper, placer),
-    }
-    summary = summarize(records, setting.name, name, parts)
+    summary = summarize(records, setting.name, name, {"agent": agent, "objects": objects, **wanted})
     summary.update(seed=seed, objects=objects, written=time.strftime("%Y-%m-%dT%H:%M:%S"))
     atomic_write(out / "summary.json", dumps(summary, indent=2) + "\n")
     return summary

@@ -108,7 +108,7 @@ class ImageSegmenter(Segmenter):
         """``top_split``: which instances lie on the workspace is told by their top surface
         (``inputs.split_by_workspace``); with it, graspers move their grid over objects near its
         edge (``MaskSource.edge_band``) and a graph sequencer brings strays back before it moves
-        unpaired objects while a goal is unfilled. Off by default (``--segmenter learned-edge``)."""
+        unpaired objects while a goal is unfilled. ``--segmenter learned-edge``, the learned agent's."""
         from declutter.simulation.heightmap import WorkspaceConfig
 
         self.bounds = WorkspaceConfig().bounds if workspace_bounds is None else workspace_bounds

@@ -9,11 +9,11 @@ from declutter.perception.base import Matcher, Segmenter
 # ``learned-network``: the learned segmenter without its depth split (an ablation).
 # ``learned-v2``: the same segmenter with session 29's SegNet weights (``assets/weights/segnet-v2``,
 # trained on twice the data). It segments test scenes better, but the learned agent did no better
-# with it on the rows measured (README, "Perception figures"), so ``learned`` stays the default,
-# and Table 2's.
+# with it on the rows measured (README, "Perception figures").
 # ``learned-edge``: the learned segmenter whose instances lie on the workspace where their top
 # surface does (``ImageSegmenter.top_split``); graspers then also move their grid over objects
-# near the workspace's edge (session 38, README "Learned agent figures").
+# near the workspace's edge (session 38, README "Learned agent figures"). The learned agent's
+# segmenter since session 41 (``agents.registry.LEARNED_PARTS``); ``learned`` was before.
 SEGMENTERS = ("learned", "learned-v2", "learned-edge", "learned-network", "geometric", "oracle")
 # ``learned-flip``: the learned matcher whose turn estimate also checks the half turn with the
 # overlay shifted (``MatcherConfig.half_turn_shift_cells``), which ``learned-v2``'s fuller masks
@@ -22,23 +22,24 @@ SEGMENTERS = ("learned", "learned-v2", "learned-edge", "learned-network", "geome
 # (``MatcherConfig.volume_weight``) and successors of about a lost object's volume
 # (``TrackingConfig.volume_ratio``).
 # ``learned-claim``: the learned matcher that lets an object about to go to the bin take a goal
-# it looks more like than what holds it (``MatcherConfig.claim_margin``, session 39).
+# it looks more like than what holds it (``MatcherConfig.claim_margin``, session 39); the
+# learned agent's matcher since session 41.
 LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume", "learned-claim")
 MATCHERS = (*LEARNED_MATCHERS, "oracle")
 # One line each for ``--help``: the commands list every name registered here.
 SEGMENTER_HELP = {
-    "learned": "default",
+    "learned": "instances lie where their median point does",
     "learned-v2": "session 29's weights",
-    "learned-edge": "instances lie where their top surface does",
+    "learned-edge": "instances lie where their top surface does; the learned agent's",
     "learned-network": "no depth split",
     "geometric": "no learning",
     "oracle": "simulator masks; brings the exact-ged sequencer",
 }
 MATCHER_HELP = {
-    "learned": "default",
+    "learned": "no claim before the bin",
     "learned-flip": "half-turn check in the turn estimate",
     "learned-volume": "volume cues",
-    "learned-claim": "an object bound for the bin may take a goal it looks more like",
+    "learned-claim": "an object bound for the bin may take a goal it looks more like; the learned agent's",
     "oracle": "simulator identities; the default with the oracle segmenter",
 }
 

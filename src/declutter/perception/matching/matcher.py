@@ -104,8 +104,8 @@ class MatcherConfig:
     # (:meth:`LearnedMatcher.outclaimed_goal`). The unmoved objects' prior (``still_bonus``) had
     # kept a plum on a screwdriver's goal (similarity 1.11) while the screwdriver, uncovered
     # since the first pairing, scored 1.57 against it and went to the bin (rot-clutter-sel
-    # episode 37, session 39). None leaves it off, as in Table 2's agent; ``learned-claim``
-    # sets 0.
+    # episode 37, session 39). None leaves it off (``--matcher learned``); ``learned-claim``,
+    # the learned agent's matcher since session 41, sets 0.
     claim_margin: float | None = None
 
 
