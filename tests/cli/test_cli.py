@@ -45,3 +45,15 @@ def test_help_names_every_registered_segmenter_and_matcher(command, capsys, monk
     text = " ".join(capsys.readouterr().out.split())
     for name in (*SEGMENTERS, *(MATCHERS if command == "eval" else LEARNED_MATCHERS)):
         assert f"{name} (" in text, name
+
+
+@pytest.mark.slow
+def test_the_demo_writes_its_pictures_and_which_parts_ran(tmp_path):
+    import json
+
+    from declutter.evaluation.demo import run_demo
+
+    paths = run_demo(tmp_path, setting="rot", agent="oracle")
+    assert {"goal_image", "animation", "final_image", "metrics"} <= set(paths)
+    metrics = json.loads(paths["metrics"].read_text())
+    assert metrics["parts"]["ground_truth"] == ["grasper", "matcher", "placer", "segmenter", "sequencer"]

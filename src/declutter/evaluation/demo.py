@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from declutter.agents.registry import make_agent
+from declutter.agents.registry import describe_parts, make_agent
 from declutter.evaluation.episode import EpisodeRecorder, run_episode
 from declutter.evaluation.runner import atomic_write, dumps
 from declutter.simulation.objects import resolve_objects
@@ -47,6 +47,7 @@ def run_demo(out: Path, setting: str = "rot-sel", seed: int = 0, objects: str = 
         paths["animation"] = out / "episode.gif"
         _save_png(out / "final.png", rec.frames[-1])
         paths["final_image"] = out / "final.png"
+    record["parts"] = describe_parts(agent)  # which part ran, and which read ground truth
     atomic_write(out / "metrics.json", dumps(record, indent=2) + "\n")
     paths["metrics"] = out / "metrics.json"
     return paths
