@@ -72,3 +72,26 @@ def test_configs_saved_before_the_alignment_features_load_without_them():
     cfg = SimGNNConfig.from_dict(old)
     assert not cfg.alignment_features and not cfg.bound_skip
     assert SimGNNConfig.from_dict(SimGNNConfig().to_dict()) == SimGNNConfig()
+
+
+def test_scorer_runs_on_one_thread_and_leaves_the_process_its_threads(tmp_path, monkeypatch):
+    import torch
+
+    from declutter.agents.sequencers.simgnn import SimGNNScorer
+    from declutter.policies.simgnn import SimGNN, SimGNNConfig
+
+    SimGNN(SimGNNConfig(max_identities=6, gcn_dims=(8, 8, 4), tensor_neurons=4, bins=4, hidden=4)).save_pretrained(
+        tmp_path / "m"
+    )
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        scorer = SimGNNScorer(tmp_path / "m")
+        seen = []
+        original = scorer.model.similarity
+        monkeypatch.setattr(scorer.model, "similarity", lambda *a: seen.append(torch.get_num_threads()) or original(*a))
+        rng = np.random.default_rng(3)
+        scorer.similarity([_random_graph(rng, 5, [1, 2])], _random_graph(rng, 4, [1, 2]))
+        assert seen == [1] and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(before)

@@ -18,8 +18,17 @@ class SimGNNScorer(GraphScorer):
 
         from declutter.policies.simgnn import SimGNN
 
-        torch.set_num_threads(1)  # tiny batches: threads cost more than they save
         self.model = SimGNN.from_pretrained(weights)
 
     def score(self, graphs: list[SceneGraph], goal: SceneGraph) -> np.ndarray:
-        return self.model.similarity(graphs, goal)
+        """On one thread (tiny batches: threads cost more than they save), and only here: set
+        for the whole process, as it was before session 41, it kept the grasp and segmentation
+        networks of a lone evaluation worker off the second core."""
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            return self.model.similarity(graphs, goal)
+        finally:
+            torch.set_num_threads(threads)
