@@ -16,7 +16,9 @@ def test_where_an_unfinished_object_ended():
     assert where(_obj(True, in_bin=True, in_workspace=False)) == "in the bin"
     assert where(_obj(True, height_m=0.31)) == "in the hand"
     assert where(_obj(True, lost=True, in_workspace=False, height_m=-3.0)) == "off the table"
-    assert where(_obj(True, in_workspace=False)) == "off the workspace"
+    assert where(_obj(True, in_workspace=False)) == "off the workspace"  # written before xy_m
+    assert where(_obj(True, in_workspace=False, xy_m=[0.45, 0.27])) == "off the workspace"
+    assert where(_obj(False, in_workspace=False, xy_m=[0.80, 0.32])) == "out of reach"
     assert where(_obj(False)) == "on the workspace"
 
 
@@ -34,4 +36,4 @@ def test_the_census_counts_failed_episodes_only():
     assert c["targets"]["in the hand"] == 1 and sum(c["targets"].values()) == 3
     assert c["non_targets"]["on the workspace"] == 1 and sum(c["non_targets"].values()) == 1
     table = census_markdown([("rot", c)])
-    assert "| rot | 4 | 3 | 1 | 1 | 1 | 1 / 1 / 0 / 0 / 1 | 0 / 0 / 0 / 0 / 1 |" in table
+    assert "| rot | 4 | 3 | 1 | 1 | 1 | 1 / 1 / 0 / 0 / 0 / 1 | 0 / 0 / 0 / 0 / 0 / 1 |" in table

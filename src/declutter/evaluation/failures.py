@@ -1,17 +1,23 @@
 """Where failed episodes ended: a census of the ``unfinished`` objects in episode records.
 
 Every record lists the goals left unfilled and the objects out of place (``unfinished`` in
-``tasks/metrics.py``). Counting where those objects ended (the bin, the hand, off the
-workspace, fallen off the table, still on the workspace) over a setting's failed episodes says
-which part to mend next; ``declutter report`` writes the table beside Table 2.
+``tasks/metrics.py``). Counting where those objects ended (the bin, the hand, fallen off the
+table, off the workspace beyond the arm's reach or within it, still on the workspace) over a
+setting's failed episodes says which part to mend next; ``declutter report`` writes the table
+beside Table 2.
 """
 
 from __future__ import annotations
 
 from collections import Counter
 
+from declutter.perception.inputs import STRAY_REACH
+
 HAND_HEIGHT_M = 0.2  # an object this high up at the end hangs in the (open) hand
-PLACES = ("in the bin", "in the hand", "off the table", "off the workspace", "on the workspace")
+# "out of reach": off the workspace where no stray is brought back from (``STRAY_REACH``, the
+# arm's top-down reach on the table), told by the record's ``xy_m`` (records since session 40);
+# an older record's object off the workspace counts as "off the workspace".
+PLACES = ("in the bin", "in the hand", "off the table", "out of reach", "off the workspace", "on the workspace")
 REASONS = ("step_budget", "nothing left to do")
 
 
@@ -24,6 +30,10 @@ def where(obj: dict) -> str:
     if obj.get("height_m", 0.0) > HAND_HEIGHT_M:
         return "in the hand"
     if not obj.get("in_workspace", True):
+        xy = obj.get("xy_m")
+        (x0, x1), (y0, y1) = STRAY_REACH
+        if xy is not None and not (x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1):
+            return "out of reach"
         return "off the workspace"
     return "on the workspace"
 
