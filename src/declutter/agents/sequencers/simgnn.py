@@ -14,7 +14,6 @@ class SimGNNScorer(GraphScorer):
     name = "simgnn"
 
     def __init__(self, weights: str | Path):
-
         from declutter.policies.simgnn import SimGNN
 
         self.model = SimGNN.from_pretrained(weights)
