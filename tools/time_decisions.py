@@ -1,0 +1,40 @@
+"""Decision seconds per planning step (perception + decision, simulation excluded) of chosen
+evaluation episodes of the learned agent, in one process with torch on every core, as a lone
+``declutter eval --workers 1`` runs them. Run it with nothing else on the CPU.
+
+    PYTHONPATH=src python tools/time_decisions.py SETTING EPISODES   # e.g. rot-clutter-sel 16,19,25
+"""
+
+import json
+import statistics
+import sys
+
+import torch
+
+from declutter.agents.registry import make_agent
+from declutter.evaluation.episode import run_episode
+from declutter.simulation.objects import resolve_objects
+from declutter.simulation.world import World
+from declutter.tasks.settings import get_setting
+
+setting = get_setting(sys.argv[1])
+eps = [int(e) for e in sys.argv[2].split(",")]
+print("torch threads", torch.get_num_threads())
+w = World()
+agent = make_agent("learned")
+pool = resolve_objects("test")
+per = []
+for e in eps:
+    r = run_episode(w, agent, setting, pool, 0, e)
+    per.append(r["decision_s"] / r["planning_steps"])
+    print(
+        json.dumps(
+            {
+                "episode": e,
+                "completed": r["completed"],
+                "steps": r["planning_steps"],
+                "decision_s_per_step": round(per[-1], 3),
+            }
+        )
+    )
+print("median", round(statistics.median(per), 3), "threads after", torch.get_num_threads())
