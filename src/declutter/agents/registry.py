@@ -14,7 +14,7 @@ from declutter.agents.base import Agent
 AGENTS = ("oracle", "learned")
 # ``--agent learned``: every part learned from our own data; a part flag swaps one part back.
 # Since session 41 its perception is ``learned-edge`` + ``learned-claim`` (README, "Learned
-# agent figures": rot-clutter-sel 51 and 53 of 100 with them, 38 without).
+# agent figures": rot-clutter-sel 51 of 100 with learned-edge, 52 with both, 38 with neither).
 LEARNED_PARTS = {
     "sequencer": "simgnn",
     "segmenter": "learned-edge",

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import Counter
 
-from declutter.perception.inputs import STRAY_REACH
+from declutter.perception.inputs import within_stray_reach
 
 HAND_HEIGHT_M = 0.2  # an object this high up at the end hangs in the (open) hand
 # "out of reach": off the workspace where no stray is brought back from (``STRAY_REACH``, the
@@ -31,8 +31,7 @@ def where(obj: dict) -> str:
         return "in the hand"
     if not obj.get("in_workspace", True):
         xy = obj.get("xy_m")
-        (x0, x1), (y0, y1) = STRAY_REACH
-        if xy is not None and not (x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1):
+        if xy is not None and not within_stray_reach(*xy):
             return "out of reach"
         return "off the workspace"
     return "on the workspace"

@@ -111,14 +111,18 @@ def _within(bounds: np.ndarray, x: float, y: float, margin: float) -> bool:
     return bounds[0, 0] - margin <= x <= bounds[0, 1] + margin and bounds[1, 0] - margin <= y <= bounds[1, 1] + margin
 
 
+def within_stray_reach(x: float, y: float) -> bool:
+    """Whether (x, y) on the table lies within ``STRAY_REACH``, the arm's top-down reach."""
+    (rx0, rx1), (ry0, ry1) = STRAY_REACH
+    return rx0 <= x <= rx1 and ry0 <= y <= ry1
+
+
 def _stray_within_reach(x: float, y: float, pts: np.ndarray, n_pixels: int) -> bool:
     """Whether an instance off the workspace, its median at (x, y), is a stray to bring back:
     on the table within ``STRAY_REACH``, not in the bin, not the arm reaching over it."""
-    (rx0, rx1), (ry0, ry1) = STRAY_REACH
     (bx0, bx1), (by0, by1) = STRAY_BIN
     return bool(
-        rx0 <= x <= rx1
-        and ry0 <= y <= ry1
+        within_stray_reach(x, y)
         and not (bx0 <= x <= bx1 and by0 <= y <= by1)
         and 0.0 < np.median(pts[:, 2]) < STRAY_MAX_Z
         and n_pixels >= STRAY_MIN_PIXELS
