@@ -2,7 +2,8 @@
 
 Runs of two commits (or two metrics over the same final states) differ in a few episodes
 only; the means hide which. This prints the episodes one run completed and the other did not,
-the completed episodes whose step count changed, and, over the episodes both runs hold, the
+the exact sign test over those (paired: the same seed gives both the same scenes), the
+completed episodes whose step count changed, and, over the episodes both runs hold, the
 completion, steps and mean rotation error (both the shadow's Procrustes turn and the x-axis
 yaw, each the mean over completed episodes of the episode's mean over its placements).
 
@@ -16,6 +17,7 @@ import json
 import math
 from pathlib import Path
 
+from declutter.evaluation.intervals import sign_test_p
 from declutter.evaluation.runner import atomic_write, read_episodes
 
 
@@ -64,6 +66,7 @@ def compare(old: dict[int, dict], new: dict[int, dict]) -> dict:
         "new": summary([new[e] for e in shared]),
         "gained": gained,
         "lost": lost,
+        "sign_test_p": round(sign_test_p(len(gained), len(lost)), 4),
         "step_changes": steps,
     }
 
@@ -79,6 +82,7 @@ def main() -> None:
     for side in ("old", "new"):
         print(f"  {side}: {result[side]}")
     print(f"  gained: {result['gained']}\n  lost: {result['lost']}")
+    print(f"  sign test over the episodes that differ: p = {result['sign_test_p']}")
     for e, (a, b) in result["step_changes"].items():
         print(f"  episode {e}: {a} -> {b} steps")
     if args.json:

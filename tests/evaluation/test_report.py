@@ -35,7 +35,7 @@ def test_report_rebuilds_table_and_plots_from_json(tmp_path, capsys):
     _fake_results(tmp_path, "rot-clutter-sel", [True, False])
     assert main(["report", str(tmp_path)]) == 0
     table = (tmp_path / "table2.md").read_text()
-    assert "| rot | oracle | 4 | 75.0 (96.7)" in table
+    assert "| rot | oracle | 4 | 75.0 (96.7) | 30.1-95.4 |" in table  # with its 95 % Wilson interval
     assert "| rot-clutter-sel | oracle | 2 | 50.0 (85.7)" in table
     assert table.index("| rot |") < table.index("| rot-clutter-sel |")
     assert "| rot | 4 | 1 | 1 | 0 | 0 |" in (tmp_path / "failures.md").read_text()  # one out of steps

@@ -13,6 +13,7 @@ import math
 from pathlib import Path
 
 from declutter.evaluation.failures import census, census_markdown
+from declutter.evaluation.intervals import completion_interval
 from declutter.evaluation.runner import PAPER_TABLE2, atomic_write, read_episodes, table2_markdown
 from declutter.tasks.settings import SETTINGS
 
@@ -47,9 +48,14 @@ def _plot_completion(results, path: Path) -> None:
     x = range(len(names))
     fig, ax = plt.subplots(figsize=(8, 3.6))
     ax.bar([i - 0.2 for i in x], paper, 0.4, label="Tang & Sukhatme 2022", color="#999999")
-    ax.bar([i + 0.2 for i in x], ours, 0.4, label=f"declutter ({results[0][0]['agent']})", color="#3b6ea8")
-    for i, v in zip(x, ours):
-        ax.text(i + 0.2, v + 1, f"{v:.0f}", ha="center", fontsize=8)
+    bounds = [completion_interval(s) for s, _ in results]
+    errors = [[v - 100 * lo for v, (lo, _) in zip(ours, bounds)], [100 * hi - v for v, (_, hi) in zip(ours, bounds)]]
+    ax.bar(
+        [i + 0.2 for i in x], ours, 0.4, label=f"declutter ({results[0][0]['agent']}, 95 % interval)", color="#3b6ea8"
+    )
+    ax.errorbar([i + 0.2 for i in x], ours, yerr=errors, fmt="none", ecolor="k", elinewidth=1, capsize=3)
+    for i, v, (_, hi) in zip(x, ours, bounds):
+        ax.text(i + 0.2, 100 * hi + 1, f"{v:.0f}", ha="center", fontsize=8)
     ax.set_xticks(list(x), names, rotation=20, fontsize=8)
     ax.set_ylabel("completion %")
     ax.set_ylim(0, 110)

@@ -15,6 +15,7 @@ from tqdm import tqdm
 from declutter.agents.registry import LEARNED_PARTS_BEFORE_S41, agent_label, describe_parts, make_agent
 from declutter.evaluation.episode import EpisodeJob, run_episode
 from declutter.evaluation.executor import make_executor
+from declutter.evaluation.intervals import completion_interval
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.world import World
 
@@ -201,16 +202,23 @@ PAPER_TABLE2 = {  # Tang & Sukhatme 2022, Table 2: completion % of their full sy
 
 
 def table2_markdown(summaries: list[dict]) -> str:
+    """Table 2's rows beside the paper's, with each completion rate's 95 % Wilson interval (100
+    episodes leave several points either way) and the median decision time per step (perception
+    and decision, the issue's timing figure) beside the wall time per step."""
     rows = [
-        "| setting | agent | episodes | completion % (paper) | position error cm | rotation error deg "
-        "| planning steps | steps / lower bound | grasp success % | s / step |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| setting | agent | episodes | completion % (paper) | 95 % interval | position error cm "
+        "| rotation error deg | planning steps | steps / lower bound | grasp success % | s / step "
+        "| decision s / step (median) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in summaries:
+        low, high = completion_interval(s)
         rows.append(
             f"| {s['setting']} | {s['agent']} | {s['episodes']} | {100 * s['completion_rate']:.1f} "
-            f"({PAPER_TABLE2.get(s['setting'], math.nan):.1f}) | {s['position_error_cm']:.2f} | "
+            f"({PAPER_TABLE2.get(s['setting'], math.nan):.1f}) | {100 * low:.1f}-{100 * high:.1f} | "
+            f"{s['position_error_cm']:.2f} | "
             f"{s['rotation_error_deg']:.1f} | {s['planning_steps']:.2f} | {s['steps_over_lower_bound']:.3f} | "
-            f"{100 * s['grasp_success_rate']:.1f} | {s['seconds_per_step']:.2f} |"
+            f"{100 * s['grasp_success_rate']:.1f} | {s['seconds_per_step']:.2f} | "
+            f"{s.get('decision_seconds_per_step_median', math.nan):.2f} |"
         )
     return "\n".join(rows) + "\n"
