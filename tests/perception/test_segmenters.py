@@ -139,6 +139,9 @@ def test_the_flip_and_volume_matchers_differ_only_in_their_own_setting():
     volume = make_matcher("learned-volume")
     assert volume.cfg.volume_weight > 0 and volume.cfg.tracking.volume_ratio is not None
     assert replace(volume.cfg, volume_weight=0.0, tracking=plain.cfg.tracking) == plain.cfg
+    claim, both = make_matcher("learned-claim"), make_matcher("learned-claim-volume")
+    assert replace(both.cfg, claim_margin=plain.cfg.claim_margin) == volume.cfg  # volume's cues,
+    assert replace(both.cfg, volume_weight=0.0, tracking=plain.cfg.tracking) == claim.cfg  # claim's rule
     with pytest.raises(ValueError, match="unknown matcher"):
         make_matcher("learned-flop")
 

@@ -24,7 +24,9 @@ SEGMENTERS = ("learned", "learned-v2", "learned-edge", "learned-network", "geome
 # ``learned-claim``: the learned matcher that lets an object about to go to the bin take a goal
 # it looks more like than what holds it (``MatcherConfig.claim_margin``, session 39); the
 # learned agent's matcher since session 41.
-LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume", "learned-claim")
+# ``learned-claim-volume``: ``learned-claim`` with ``learned-volume``'s cues (session 42: a soup
+# can target binned while a plum took its goal was the commonest pair in both clutter rows).
+LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume", "learned-claim", "learned-claim-volume")
 MATCHERS = (*LEARNED_MATCHERS, "oracle")
 # One line each for ``--help``: the commands list every name registered here.
 SEGMENTER_HELP = {
@@ -40,6 +42,7 @@ MATCHER_HELP = {
     "learned-flip": "half-turn check in the turn estimate",
     "learned-volume": "volume cues",
     "learned-claim": "an object bound for the bin may take a goal it looks more like; the learned agent's",
+    "learned-claim-volume": "learned-claim with volume cues",
     "oracle": "simulator identities; the default with the oracle segmenter",
 }
 
@@ -78,6 +81,9 @@ def make_matcher(name: str, weights: str | Path | None = None) -> Matcher:
             "learned-flip": MatcherConfig(half_turn_shift_cells=15),
             "learned-volume": MatcherConfig(volume_weight=2.0, tracking=TrackingConfig(volume_ratio=2.5)),
             "learned-claim": MatcherConfig(claim_margin=0.0),
+            "learned-claim-volume": MatcherConfig(
+                volume_weight=2.0, claim_margin=0.0, tracking=TrackingConfig(volume_ratio=2.5)
+            ),
         }.get(name)
         return LearnedMatcher(weights, config=config)
     if name == "oracle":
