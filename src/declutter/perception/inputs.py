@@ -96,7 +96,7 @@ def network_input(rgb: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, ex
 # Panda's top-down reach on the table, measured with ``Panda.reachable`` on a 5 cm grid, less
 # the bin (its box and 1 cm around it: its walls are no stray). A median point higher than
 # STRAY_MAX_Z is no object on the table (the arm reaching over it).
-STRAY_REACH = ((0.16, 0.74), (-0.42, 0.42))
+STRAY_REACH = np.array(((0.16, 0.74), (-0.42, 0.42)))
 STRAY_BIN = BinConfig().outer_bounds + np.array([-0.01, 0.01])
 STRAY_MAX_Z = 0.20
 STRAY_MIN_PIXELS = 150
@@ -113,17 +113,15 @@ def _within(bounds: np.ndarray, x: float, y: float, margin: float) -> bool:
 
 def within_stray_reach(x: float, y: float) -> bool:
     """Whether (x, y) on the table lies within ``STRAY_REACH``, the arm's top-down reach."""
-    (rx0, rx1), (ry0, ry1) = STRAY_REACH
-    return rx0 <= x <= rx1 and ry0 <= y <= ry1
+    return bool(_within(STRAY_REACH, x, y, 0.0))
 
 
 def _stray_within_reach(x: float, y: float, pts: np.ndarray, n_pixels: int) -> bool:
     """Whether an instance off the workspace, its median at (x, y), is a stray to bring back:
     on the table within ``STRAY_REACH``, not in the bin, not the arm reaching over it."""
-    (bx0, bx1), (by0, by1) = STRAY_BIN
     return bool(
         within_stray_reach(x, y)
-        and not (bx0 <= x <= bx1 and by0 <= y <= by1)
+        and not _within(STRAY_BIN, x, y, 0.0)
         and 0.0 < np.median(pts[:, 2]) < STRAY_MAX_Z
         and n_pixels >= STRAY_MIN_PIXELS
     )
