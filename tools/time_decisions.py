@@ -6,13 +6,13 @@ evaluation episodes of the learned agent, in one process with torch on every cor
 """
 
 import json
-import statistics
 import sys
 
 import torch
 
 from declutter.agents.registry import make_agent
 from declutter.evaluation.episode import run_episode
+from declutter.evaluation.runner import summarize
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.world import World
 from declutter.tasks.settings import get_setting
@@ -23,18 +23,20 @@ print("torch threads", torch.get_num_threads())
 w = World()
 agent = make_agent("learned")
 pool = resolve_objects("test")
-per = []
+records = []
 for e in eps:
     r = run_episode(w, agent, setting, pool, 0, e)
-    per.append(r["decision_s"] / r["planning_steps"])
+    records.append(r)
+    per_step = r["decision_s"] / r["planning_steps"] if r["planning_steps"] else float("nan")
     print(
         json.dumps(
             {
                 "episode": e,
                 "completed": r["completed"],
                 "steps": r["planning_steps"],
-                "decision_s_per_step": round(per[-1], 3),
+                "decision_s_per_step": round(per_step, 3),
             }
         )
     )
-print("median", round(statistics.median(per), 3), "threads after", torch.get_num_threads())
+median = summarize(records, setting.name, "learned", {})["decision_seconds_per_step_median"]  # as Table 2 reports it
+print("median", round(median, 3), "threads after", torch.get_num_threads())
