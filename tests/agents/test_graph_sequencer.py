@@ -73,6 +73,24 @@ def test_target_whose_goal_is_covered_comes_last():
     assert sorted(_sequencer(ExactGEDScorer()).rank(scene)) == [1, 3]
 
 
+def test_target_whose_free_goal_has_an_object_to_move_beside_it_goes_after_the_others():
+    # Target 1's goal is free, but target 3 stands 1 cm beside it; 3's own goal has room.
+    current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.10, 0.02, 3))
+    goal = _map((0.5, -0.15, 0.02, 1), (0.35, 0.0, 0.02, 3))
+    scene = PerceivedScene(current, goal, {1: 1, 3: 3}, done=set())
+    assert not scene.goal_taken(1) and scene.goal_crowded(1) and not scene.goal_crowded(3)
+    seq = _sequencer(ExactGEDScorer())
+    assert seq.rank(scene) == [3, 1] and seq.last["goal_crowded"] == [True, False]
+    # Placed, the neighbour crowds nothing: it stays where it is.
+    assert not PerceivedScene(current, goal, {1: 1, 3: 3}, done={3}).goal_crowded(1)
+    # Further off (4 cm) it does not crowd the goal either.
+    apart = _map((0.5, 0.15, 0.02, 1), (0.5, -0.07, 0.02, 3))
+    assert not PerceivedScene(apart, goal, {1: 1, 3: 3}, done=set()).goal_crowded(1)
+    # With the rule off, the tie of scores keeps the candidates' own order.
+    seq.cfg.crowded_last = False
+    assert seq.rank(scene) == [1, 3] and seq.last["goal_crowded"] == [False, False]
+
+
 def test_target_that_blocks_nothing_waits_for_its_goal():
     # Target 1's goal is under non-target 2; 1 covers no goal, so it is not moved to a buffer.
     current = _map((0.5, 0.15, 0.02, 1), (0.5, -0.15, 0.02, 2))

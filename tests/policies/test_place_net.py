@@ -147,6 +147,33 @@ def test_the_hand_is_kept_off_a_tall_neighbour_of_the_goal():
     assert not gripper_hits(points, (d.x, d.y), d.yaw, 0.0, 0.0, tip + d.lift)
 
 
+def test_a_match_landing_on_something_standing_gives_way_to_the_best_free_pose_on_a_free_goal():
+    from declutter.policies.place.policy import GOAL_TAKEN_CELLS
+
+    color, height, mask, _ = _block_scene()
+    policy = PlacePolicy(_tiny_net())
+    region = np.zeros_like(mask)
+    region[100:200, 100:200] = True  # a large goal, 20 x 20 cm
+    now = np.where(mask, 0.0, height)
+    now[100:110, 100:110] = 0.05  # a can's worth of it covered, too little to take it (covers)
+    grasp = (0.5 - 0.256 + 0.14, -0.256 + 0.16)
+    scores = policy.net.scores
+
+    def peak_on_the_obstacle(goal_feats, template, angles, window):
+        out = scores(goal_feats, template, angles, window).clone()
+        out[0, 52 - window[0], 52 - window[2]] += 30.0  # network cell (52, 52): 2 mm cell (104, 104)
+        return out
+
+    policy.net.scores = peak_on_the_obstacle
+    blank = np.zeros_like(height)
+    d = policy.decide(color, blank, color, height, mask, grasp, 0.0, now, goal_region=region)
+    assert d.to == "goal" and d.overlap < GOAL_TAKEN_CELLS
+    assert np.hypot(*np.subtract(policy.cell(d.x, d.y), (52, 52))) > 3  # the match's spot passed over
+    # With nothing standing there, the match itself is taken.
+    d = policy.decide(color, blank, color, height, mask, grasp, 0.0, blank, goal_region=region)
+    assert np.hypot(*np.subtract(policy.cell(d.x, d.y), (52, 52))) <= 3
+
+
 def test_place_checkpoint_of_another_architecture_is_refused(tmp_path):
     _tiny_net().save_pretrained(tmp_path / "m")
     import json

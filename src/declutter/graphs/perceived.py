@@ -31,6 +31,11 @@ FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object
 FRAGMENT_RING_CELLS = 3
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
+# A goal free of other objects but with one of them this near it (cells, 1.6 cm) is crowded: the
+# target set down there may graze it. Traced rot episode 8 (session 43): a screwdriver set on
+# its goal, 1 of its 637 cells covered, knocked over the can 1 cm beside it and sent the tennis
+# ball at its tip rolling 10 cm; both were targets still to move, and their goals were free.
+CROWD_MARGIN_CELLS = 8
 UNFILLED_COVER = 0.5  # a goal instance less covered than this by current objects is unfilled
 # Goal instances smaller than this are pieces of a goal object unless the current scene shows an
 # object their size (see ``goal_fragments``). On the learned segmenter's goal images of 100 rot
@@ -166,9 +171,22 @@ class PerceivedScene:
         region = self.goal_region(i)
         if region is None:
             return False
+        return covers(self._to_move_but(i), region)
+
+    def goal_crowded(self, i: int) -> bool:
+        """Whether objects still to move lie within ``CROWD_MARGIN_CELLS`` of the goal of
+        current instance ``i`` (a target), as much as would take it (``covers``)."""
+        region = self.goal_region(i)
+        if region is None or not region.any():
+            return False
+        near = ndimage.binary_dilation(region, iterations=CROWD_MARGIN_CELLS)
+        return covers(self._to_move_but(i), near)
+
+    def _to_move_but(self, i: int) -> np.ndarray:
+        """Cells of the objects other than ``i`` still to move: placed objects block nothing
+        (goals never overlap; a placed neighbour may graze one), nor do ``i``'s partners."""
         skip = list(self.done) + self.partners(i)
-        others = (self.current >= 0) & (self.current != i) & ~np.isin(self.current, skip)
-        return covers(others, region)
+        return (self.current >= 0) & (self.current != i) & ~np.isin(self.current, skip)
 
     def covers_a_goal(self, i: int) -> bool:
         """Whether instance ``i`` lies on the goal of another target not yet placed."""

@@ -102,6 +102,9 @@ class GraphSequencerConfig:
     # it (``graphs.perceived.SetDown``). Off by default since session 28 (measured with
     # ``TrackingConfig.carried_radius_cells``, which see).
     keep_set_down_spills: bool = False
+    # Targets whose free goal has objects still to move close beside it come after the others
+    # (``PerceivedScene.goal_crowded``; session 43).
+    crowded_last: bool = True
 
 
 class GraphSequencer(Sequencer):
@@ -298,6 +301,13 @@ class GraphSequencer(Sequencer):
         waiting = self._waiting()
         waits = [scene.match.get(i) in waiting for i in candidates]
         taken = [w or scene.goal_taken(i) for w, i in zip(waits, candidates)]
+        # A target with objects still to move close beside its free goal goes after those with
+        # room about theirs: set down first, it may knock them over (``CROWD_MARGIN_CELLS``).
+        crowded = (
+            [not t and scene.goal_crowded(i) for t, i in zip(taken, candidates)]
+            if self.cfg.crowded_last
+            else [False] * len(candidates)
+        )
         # A non-target in nobody's way (it lies on no goal and its removal opens no target a
         # straight path from the robot) waits until the targets are placed: the bin is for
         # good, and with fewer objects about the matcher may yet find it a goal (``perceive``).
@@ -320,6 +330,7 @@ class GraphSequencer(Sequencer):
             "candidates": candidates,
             "score": np.asarray(score).tolist(),
             "goal_taken": taken,
+            "goal_crowded": crowded,
             "hidden_at_goal": hidden,
             "declined": sorted(waiting),
         }
@@ -335,7 +346,15 @@ class GraphSequencer(Sequencer):
         # episode 4).
         ranked = sorted(
             range(len(candidates)),
-            key=lambda k: (later[k], taken[k], not hidden[k], -score[k], candidates[k] not in accessible, k),
+            key=lambda k: (
+                later[k],
+                taken[k],
+                not hidden[k],
+                crowded[k],
+                -score[k],
+                candidates[k] not in accessible,
+                k,
+            ),
         )
         keep = [k for k in ranked if not taken[k] or (covering[candidates[k]] and not waits[k])]
         return [candidates[k] for k in (keep or ranked)]

@@ -260,6 +260,12 @@ class PlacePolicy:
                 fingertip_z,
             )
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
+        if overlap[r, i, j] >= GOAL_TAKEN_CELLS and np.isfinite(score).any():
+            # The best match lands on something standing though the goal is free: a broken goal
+            # instance matched the turned template best (rot episode 35, session 43: a
+            # screwdriver's shaft set across the placed can, 122 cells on it). The best pose
+            # with the occupancy term counted over the whole goal, not only near that match.
+            r, i, j = np.unravel_index(int(np.argmax(score)), score.shape)
 
         def hand_at(rr: int, ii: int, jj: int, turn_by: float | None = None) -> np.ndarray:
             """Where the grasp point goes if the anchor lands on cell (ii, jj) turned by rotation
