@@ -57,6 +57,9 @@ class PlaceDecision:
     none_logit: float = math.nan
     overlap: float = 0.0
     lift: float = 0.0  # let go this much higher than grasped (m): the hand clears a tall neighbour
+    # Occupied cells under the best match, when it landed on something standing and gave way to
+    # the best free pose (``decide``); 0 when it did not.
+    match_overlap: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -260,11 +263,13 @@ class PlacePolicy:
                 fingertip_z,
             )
         score = logits - cfg.occupancy_weight * overlap  # the best free pose near the match
+        match_overlap = 0.0
         if overlap[r, i, j] >= GOAL_TAKEN_CELLS and np.isfinite(score).any():
             # The best match lands on something standing though the goal is free: a broken goal
             # instance matched the turned template best (rot episode 35, session 43: a
             # screwdriver's shaft set across the placed can, 122 cells on it). The best pose
             # with the occupancy term counted over the whole goal, not only near that match.
+            match_overlap = float(overlap[r, i, j])
             r, i, j = np.unravel_index(int(np.argmax(score)), score.shape)
 
         def hand_at(rr: int, ii: int, jj: int, turn_by: float | None = None) -> np.ndarray:
@@ -288,6 +293,7 @@ class PlacePolicy:
             none,
             float(overlap[r, i, j]),
             lift,
+            match_overlap,
         )
 
     def _near_best(self, score, r, i, j, yaws, now_height, fingertip_z, hand_at) -> tuple[int, int, int, float]:
