@@ -6,8 +6,9 @@
    it count; a non-target never gets here (its matcher sends it to the bin). Without one, an
    object whose best match does not beat the learned none logit is a non-target: the bin.
 2. An occupancy term, the number of the object's template cells that would land on something
-   standing in the scene now, is subtracted (``occupancy_weight`` per cell); rotations the
-   wrist cannot turn to are ruled out.
+   standing in the scene now, is subtracted (``occupancy_weight`` per cell) near the best
+   match, or over the whole goal if that match lands on something standing though the goal
+   is free; rotations the wrist cannot turn to are ruled out.
 3. If its goal is taken (a swap), the object goes to a buffer, the free cell nearest to where
    it was grasped that covers nothing standing now and no object's goal, unturned, and out of
    the camera's blind spots in the goal image where there is such a cell. Taken: with
