@@ -179,14 +179,20 @@ class PerceivedScene:
         region = self.goal_region(i)
         if region is None or not region.any():
             return False
-        near = ndimage.binary_dilation(region, iterations=CROWD_MARGIN_CELLS)
-        return covers(self._to_move_but(i), near)
+        # Grown within its bounding box and the margin (the same cells as growing the whole map).
+        rows, cols = np.nonzero(region)
+        m = CROWD_MARGIN_CELLS
+        box = np.s_[max(rows.min() - m, 0) : rows.max() + m + 1, max(cols.min() - m, 0) : cols.max() + m + 1]
+        near = ndimage.binary_dilation(region[box], iterations=m)
+        return covers(self._to_move_but(i, box), near)
 
-    def _to_move_but(self, i: int) -> np.ndarray:
-        """Cells of the objects other than ``i`` still to move: placed objects block nothing
-        (goals never overlap; a placed neighbour may graze one), nor do ``i``'s partners."""
+    def _to_move_but(self, i: int, box=np.s_[:, :]) -> np.ndarray:
+        """Cells (within ``box``) of the objects other than ``i`` still to move: placed objects
+        block nothing (goals never overlap; a placed neighbour may graze one), nor do ``i``'s
+        partners."""
         skip = list(self.done) + self.partners(i)
-        return (self.current >= 0) & (self.current != i) & ~np.isin(self.current, skip)
+        current = self.current[box]
+        return (current >= 0) & (current != i) & ~np.isin(current, skip)
 
     def covers_a_goal(self, i: int) -> bool:
         """Whether instance ``i`` lies on the goal of another target not yet placed."""
