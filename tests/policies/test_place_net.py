@@ -155,7 +155,7 @@ def test_a_match_landing_on_something_standing_gives_way_to_the_best_free_pose_o
     region = np.zeros_like(mask)
     region[100:200, 100:200] = True  # a large goal, 20 x 20 cm
     now = np.where(mask, 0.0, height)
-    now[100:110, 100:110] = 0.05  # a can's worth of it covered, too little to take it (covers)
+    now[100:110, 100:110] = 0.05  # a 2 x 2 cm block on it: too little to take the goal (covers)
     grasp = (0.5 - 0.256 + 0.14, -0.256 + 0.16)
     scores = policy.net.scores
 
@@ -167,11 +167,11 @@ def test_a_match_landing_on_something_standing_gives_way_to_the_best_free_pose_o
     policy.net.scores = peak_on_the_obstacle
     blank = np.zeros_like(height)
     d = policy.decide(color, blank, color, height, mask, grasp, 0.0, now, goal_region=region)
-    assert d.to == "goal" and d.overlap < GOAL_TAKEN_CELLS
+    assert d.to == "goal" and d.overlap < GOAL_TAKEN_CELLS and d.match_overlap >= GOAL_TAKEN_CELLS
     assert np.hypot(*np.subtract(policy.cell(d.x, d.y), (52, 52))) > 3  # the match's spot passed over
     # With nothing standing there, the match itself is taken.
     d = policy.decide(color, blank, color, height, mask, grasp, 0.0, blank, goal_region=region)
-    assert np.hypot(*np.subtract(policy.cell(d.x, d.y), (52, 52))) <= 3
+    assert np.hypot(*np.subtract(policy.cell(d.x, d.y), (52, 52))) <= 3 and d.match_overlap == 0.0
 
 
 def test_place_checkpoint_of_another_architecture_is_refused(tmp_path):
