@@ -3,8 +3,10 @@
 The scene with object ``k`` removed is rebuilt from the pixels (corridors that only ``k``
 blocked open up), scored against the goal scene's graph, and the objects are ranked by that
 similarity, best first; targets whose goal other objects now cover come last (their move
-could only be a buffer move). Scorers: exact GED, a learned SimGNN, and, as the paper's ablations,
-exact GED on position graphs and no graph at all (a random accessible order).
+could only be a buffer move), and those with objects still to move close beside their goal
+after those with room about theirs. Scorers: exact GED, a learned SimGNN, and, as the
+paper's ablations, exact GED on position graphs and no graph at all (a random accessible
+order).
 """
 
 from __future__ import annotations
