@@ -11,6 +11,9 @@ from declutter.cli.main import main
         (["eval", "--episodes", "-3"], "--episodes must be >= 0"),
         (["eval", "--objects", "/no/such/folder", "--episodes", "1"], "objects folder does not exist"),
         (["eval", "--out", "/proc/forbidden/out", "--episodes", "1"], "cannot create output folder"),
+        (["eval", "--episodes", "5", "--only", "2,x"], "--only takes episode indices"),
+        (["eval", "--episodes", "5", "--only", "3-9"], "are not below --episodes 5"),
+        (["eval", "--episodes", "5", "--only", "4-2"], "runs backwards"),
     ],
 )
 def test_bad_input_is_one_line_and_nonzero(argv, message, capsys, tmp_path):

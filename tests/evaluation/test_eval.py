@@ -36,6 +36,15 @@ def test_same_seed_same_episodes_and_resume(tmp_path):
         assert key in summary
 
 
+def test_only_reruns_the_chosen_episodes_as_a_full_run_has_them(tmp_path):
+    evaluate(TINY, "oracle", 3, 5, 1, tmp_path / "all", "test", progress=False)
+    s = evaluate(TINY, "oracle", 3, 5, 1, tmp_path / "some", "test", progress=False, only=[2])
+    some = read_episodes(tmp_path / "some" / "episodes.jsonl")
+    assert [r["episode"] for r in some] == [2] and s["episodes"] == 1
+    full = [r for r in _strip(tmp_path / "all" / "episodes.jsonl") if '"episode": 2,' in r]
+    assert _strip(tmp_path / "some" / "episodes.jsonl") == full
+
+
 def test_graph_sequencer_runs_a_physical_episode(tmp_path):
     """The exact-GED sequencer on oracle masks, swapped into the oracle agent, in the real loop."""
     s = evaluate(TINY, "oracle", 1, 5, 1, tmp_path / "g", "test", progress=False, sequencer="exact-ged")

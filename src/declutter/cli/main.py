@@ -94,6 +94,25 @@ def _check_placer(name: str | None) -> None:
             raise CliError(f"no place weights in {DEFAULT_WEIGHTS}: train them with `declutter train place`")
 
 
+def _episode_list(text: str | None, episodes: int) -> list[int] | None:
+    """``--only 3,7,12-15`` as indices, each below ``--episodes``."""
+    if text is None:
+        return None
+    out: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        try:
+            first, last = int(lo), int(hi if sep else lo)
+        except ValueError:
+            raise CliError(f"--only takes episode indices like 3,7,12-15, got {text!r}") from None
+        if first > last:
+            raise CliError(f"--only: range {part.strip()!r} runs backwards")
+        out.extend(range(first, last + 1))
+    if bad := [i for i in out if not 0 <= i < episodes]:
+        raise CliError(f"--only: episodes {bad} are not below --episodes {episodes}")
+    return sorted(set(out))
+
+
 def cmd_eval(args) -> None:
     from declutter.evaluation.runner import dumps, evaluate, table2_markdown
 
@@ -101,6 +120,7 @@ def cmd_eval(args) -> None:
         raise CliError(f"--episodes must be >= 0, got {args.episodes}")
     if args.workers < 1:
         raise CliError(f"--workers must be >= 1, got {args.workers}")
+    only = _episode_list(args.only, args.episodes)
     settings = [_setting(n) for n in (list(SETTINGS) if args.all_settings else [args.setting])]
     _check_common(args)
     _check_sequencer(args.sequencer)
@@ -131,6 +151,7 @@ def cmd_eval(args) -> None:
                 matcher=args.matcher,
                 grasper=args.grasper,
                 placer=args.placer,
+                only=only,
             )
         )
         print(dumps(summaries[-1], indent=2))
@@ -274,6 +295,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--agent", default="oracle", help=f"one of {', '.join(AGENTS)}")
     ev.add_argument("--episodes", type=int, default=100)
     ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument(
+        "--only", default=None, help="run just these of the episodes, e.g. 3,7,12-15 (re-running chosen ones)"
+    )
     ev.add_argument("--workers", type=int, default=2)
     ev.add_argument("--objects", default="test", help="train, test, all, or a folder of objects")
     ev.add_argument("--out", default="runs/eval")

@@ -166,8 +166,12 @@ def evaluate(
     matcher: str | None = None,
     grasper: str | None = None,
     placer: str | None = None,
+    only: list[int] | None = None,
 ) -> dict:
-    """Run (or finish) ``episodes`` episodes of one setting into ``out``; returns the summary."""
+    """Run (or finish) ``episodes`` episodes of one setting into ``out``; returns the summary.
+
+    ``only``: of those, run just these indices (re-running a few episodes of a long run at
+    other code); the summary covers what the file holds below ``episodes``."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
     name = agent_label(agent, sequencer, segmenter, matcher, grasper, placer)
@@ -175,14 +179,16 @@ def evaluate(
     wanted = describe_parts(agent, *flags)
     existing = resume_jsonl(path, run_filter(setting.name, seed, agent, flags))
     done = {r["episode"] for r in existing}
-    jobs = [EpisodeJob(setting, seed, i, agent, objects, *flags) for i in range(episodes) if i not in done]
+    indices = range(episodes) if only is None else sorted({i for i in only if 0 <= i < episodes})
+    jobs = [EpisodeJob(setting, seed, i, agent, objects, *flags) for i in indices if i not in done]
     records = existing[:]
 
     def postfix(new):
         finished = records + new
         return {"done": f"{sum(r.get('completed', False) for r in finished)}/{len(finished)}"}
 
-    with tqdm(total=episodes, initial=len(done), desc=setting.name, disable=not progress) as bar:
+    total = len(indices)
+    with tqdm(total=total, initial=total - len(jobs), desc=setting.name, disable=not progress) as bar:
         records += append_results(path, _run_job, jobs, workers, bar, postfix)
     records = sorted((r for r in records if r["episode"] < episodes), key=lambda r: r["episode"])
     summary = summarize(records, setting.name, name, {"agent": agent, "objects": objects, **wanted})
