@@ -142,6 +142,9 @@ def test_the_flip_and_volume_matchers_differ_only_in_their_own_setting():
     claim, both = make_matcher("learned-claim"), make_matcher("learned-claim-volume")
     assert replace(both.cfg, claim_margin=plain.cfg.claim_margin) == volume.cfg  # volume's cues,
     assert replace(both.cfg, volume_weight=0.0, tracking=plain.cfg.tracking) == claim.cfg  # claim's rule
+    claim_flip = make_matcher("learned-claim-flip")
+    assert replace(claim_flip.cfg, half_turn_shift_cells=0) == claim.cfg
+    assert replace(claim_flip.cfg, claim_margin=plain.cfg.claim_margin) == flip.cfg
     with pytest.raises(ValueError, match="unknown matcher"):
         make_matcher("learned-flop")
 

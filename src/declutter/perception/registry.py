@@ -26,7 +26,16 @@ SEGMENTERS = ("learned", "learned-v2", "learned-edge", "learned-network", "geome
 # learned agent's matcher since session 41.
 # ``learned-claim-volume``: ``learned-claim`` with ``learned-volume``'s cues (session 42: a soup
 # can target binned while a plum took its goal was the commonest pair in both clutter rows).
-LEARNED_MATCHERS = ("learned", "learned-flip", "learned-volume", "learned-claim", "learned-claim-volume")
+# ``learned-claim-flip``: ``learned-claim`` with ``learned-flip``'s half-turn check (session 44:
+# half-turned screwdrivers and spoons carried rot's rotation error over 10 degrees).
+LEARNED_MATCHERS = (
+    "learned",
+    "learned-flip",
+    "learned-volume",
+    "learned-claim",
+    "learned-claim-volume",
+    "learned-claim-flip",
+)
 MATCHERS = (*LEARNED_MATCHERS, "oracle")
 # One line each for ``--help``: the commands list every name registered here.
 SEGMENTER_HELP = {
@@ -43,6 +52,7 @@ MATCHER_HELP = {
     "learned-volume": "volume cues",
     "learned-claim": "an object bound for the bin may take a goal it looks more like; the learned agent's",
     "learned-claim-volume": "learned-claim with volume cues",
+    "learned-claim-flip": "learned-claim with the half-turn check",
     "oracle": "simulator identities; the default with the oracle segmenter",
 }
 
@@ -84,6 +94,7 @@ def make_matcher(name: str, weights: str | Path | None = None) -> Matcher:
             "learned-claim-volume": MatcherConfig(
                 volume_weight=2.0, claim_margin=0.0, tracking=TrackingConfig(volume_ratio=2.5)
             ),
+            "learned-claim-flip": MatcherConfig(claim_margin=0.0, half_turn_shift_cells=15),
         }.get(name)
         return LearnedMatcher(weights, config=config)
     if name == "oracle":
