@@ -112,7 +112,10 @@ def _plot_steps(results, path: Path) -> None:
         ax.plot(sizes, bound, linestyle="--", linewidth=0.8, color=line.get_color())
     ax.set_xlabel("objects in the scene")
     ax.set_ylabel("planning steps (dashed: lower bound)")
-    ax.legend(fontsize=7, ncol=2)
+    if ax.lines:
+        ax.legend(fontsize=7, ncol=2)
+    else:  # a plot that says why it is empty, not a blank one
+        ax.text(0.5, 0.5, "no completed episodes", ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
