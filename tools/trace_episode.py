@@ -38,7 +38,10 @@ def main() -> None:
 
     def poses():
         ep = state["episode"]
-        return {b: (ep.model_of(b).name, np.array(world.pose(b)[0]), world.tilt_deg(b)) for b in ep.bodies}
+        return {
+            b: (ep.model_of(b).name, np.array(world.pose(b)[0]), world.tilt_deg(b), world.planar_pose(b).yaw)
+            for b in ep.bodies
+        }
 
     sample, execute, act = scene_module.SceneSampler.sample, episode_module.execute, agent.act
 
@@ -47,8 +50,9 @@ def main() -> None:
         state["episode"] = ep
         for b in ep.bodies:
             g = ep.goal_poses.get(b)
-            goal = "non-target" if g is None else f"goal ({g.x:.2f}, {g.y:.2f})"
-            print(f"  body {b} {ep.model_of(b).name}: {goal}, now {np.round(world.pose(b)[0][:2], 2)}")
+            goal = "non-target" if g is None else f"goal ({g.x:.2f}, {g.y:.2f}) yaw {np.degrees(g.yaw):.0f}"
+            yaw = np.degrees(world.planar_pose(b).yaw)
+            print(f"  body {b} {ep.model_of(b).name}: {goal}, now {np.round(world.pose(b)[0][:2], 2)} yaw {yaw:.0f}")
         return ep
 
     def traced_execute(prim, action):
@@ -61,12 +65,12 @@ def main() -> None:
             f"[{action.primitive}] x={action.x:.3f} y={action.y:.3f} yaw={np.degrees(action.yaw or 0):.0f} "
             f"-> {getattr(result, 'reason', '')} {note}"
         )
-        for b, (name, p, tilt) in poses().items():
+        for b, (name, p, tilt, yaw) in poses().items():
             moved = np.linalg.norm(p[:2] - before[b][1][:2])
             if moved > 0.01 or abs(tilt - before[b][2]) > 20:
                 print(
                     f"    {name} moved {moved * 100:.1f} cm to ({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) "
-                    f"workspace={world.in_workspace(b)} bin={world.in_bin(b)} tilt={tilt:.0f}"
+                    f"yaw={np.degrees(yaw):.0f} workspace={world.in_workspace(b)} bin={world.in_bin(b)} tilt={tilt:.0f}"
                 )
         return result
 
