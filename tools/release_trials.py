@@ -3,7 +3,10 @@ the places end (ok / stuck / dropped, and after a stuck release gripped again, h
 places end): the measurement behind ``Primitives._lift_free`` and ``_grip_again`` (README,
 "Robot model").
 
-    python tools/release_trials.py --object 061_foam_brick --trials 30
+    python tools/release_trials.py --object 061_foam_brick --trials 30 [--widths]
+
+``--widths`` also prints each trial's width of the object across the closing axis, as the
+grasper's ``WIDE_TARGET`` check measures it from the mask, with how that trial ended.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import math
 import numpy as np
 
 from declutter.agents.graspers.learned import DEFAULT_WEIGHTS
-from declutter.policies.push_grasp.policy import PushGraspPolicy
+from declutter.policies.push_grasp.policy import PushGraspPolicy, _strip
 from declutter.simulation.heightmap import project_heightmap, project_label_map
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.primitives import Primitives
@@ -28,6 +31,7 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=30)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--objects", default="test")
+    ap.add_argument("--widths", action="store_true", help="print each trial's width across the fingers")
     args = ap.parse_args()
     models = [m for m in resolve_objects(args.objects) if m.name == args.object]
     if not models:
@@ -47,10 +51,14 @@ def main() -> None:
         own = (img.segmentation == body).astype(np.int32) - 1
         mask = project_label_map(own, img.depth, img.intrinsics, img.extrinsics, ws) == 0
         d = policy.decide(color, height, mask, keep_clear=True, centre=True)
+        strip = _strip(ws.mask_xy(mask), d.x, d.y, d.yaw)
+        width = float(strip.max() - strip.min()) if strip.size else float("nan")
         prim = Primitives(world)
         grasp = prim.grasp(d.x, d.y, d.yaw, d.z)
         if not grasp.success:
             ends["not held"] += 1
+            if args.widths:
+                print(f"width {width * 100:.1f} cm: not held")
             continue
         # A stuck release grips the object again (``Primitives._grip_again``): place it again,
         # a little further on and turned, until it is let go of.
@@ -61,6 +69,8 @@ def main() -> None:
                 break
             path[-1] += " (gripped again)"
         ends[" > ".join(path)] += 1
+        if args.widths:
+            print(f"width {width * 100:.1f} cm: {' > '.join(path)}")
     print(args.object, dict(ends))
     world.close()
 

@@ -327,3 +327,29 @@ def test_bin_wall_points_line_the_walls_tops():
         np.abs(pts[:, 1] - b.center[1]) < b.inner_size[1] / 2
     )
     assert not inside.any()  # on the walls, none over the tray's floor
+
+
+@pytest.mark.parametrize("long_along_rows", [True, False])
+def test_a_clear_grasp_across_the_narrow_side_comes_before_one_across_a_strip_near_the_open_hand(long_along_rows):
+    from declutter.policies.push_grasp.policy import SNUG_TARGET, _strip
+
+    color = np.full((256, 256, 3), 90, np.uint8)
+    height = np.zeros((256, 256), np.float32)
+    rr, cc = np.mgrid[0:256, 0:256]
+    long, short = (np.abs(rr - 128) < 19.5), (np.abs(cc - 128) < 13)  # 7.8 by 5.2 cm, a foam brick
+    brick = long & short if long_along_rows else (np.abs(cc - 128) < 19.5) & (np.abs(rr - 128) < 13)
+    height[brick] = 0.05
+    q = torch.zeros(2, TINY.rotations, 128, 128)
+    q[1, 0, 62:67, 62:67] = 2.0  # the network's favourite: closing along x
+    q[1, TINY.rotations // 4, 62:67, 62:67] = 1.0  # a quarter turn round
+    policy = PushGraspPolicy(PushGraspNet(TINY))
+    d = policy.decide(color, height, brick, q=q, keep_clear=True, centre=True)
+    ws = WorkspaceConfig()
+    strip = _strip(ws.mask_xy(brick), d.x, d.y, d.yaw)
+    assert d.primitive == "grasp" and float(strip.max() - strip.min()) < SNUG_TARGET
+    other = _strip(ws.mask_xy(brick), d.x, d.y, d.yaw + math.pi / 2)
+    assert float(other.max() - other.min()) >= SNUG_TARGET  # the long side was there to take
+    x, y = ws.to_world(128, 128)
+    favourite = _strip(ws.mask_xy(brick), x, y, TINY.angle(0))
+    favourite_snug = float(favourite.max() - favourite.min()) < SNUG_TARGET
+    assert d.rotation == (0 if favourite_snug else TINY.rotations // 4)

@@ -14,11 +14,13 @@ from declutter.agents.base import Agent
 AGENTS = ("oracle", "learned")
 # ``--agent learned``: every part learned from our own data; a part flag swaps one part back.
 # Since session 41 its perception is ``learned-edge`` + ``learned-claim`` (README, "Learned
-# agent figures": rot-clutter-sel 51 of 100 with learned-edge, 52 with both, 38 with neither).
+# agent figures": rot-clutter-sel 51 of 100 with learned-edge, 52 with both, 38 with neither);
+# since session 44 the matcher is ``learned-claim-flip`` (the half-turn check: rot's rotation
+# error 11.1 -> 8.4 degrees, the sparse rows' completion the same within noise).
 LEARNED_PARTS = {
     "sequencer": "simgnn",
     "segmenter": "learned-edge",
-    "matcher": "learned-claim",
+    "matcher": "learned-claim-flip",
     "grasper": "learned",
     "placer": "learned",
 }

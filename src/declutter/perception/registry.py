@@ -23,11 +23,12 @@ SEGMENTERS = ("learned", "learned-v2", "learned-edge", "learned-network", "geome
 # (``TrackingConfig.volume_ratio``).
 # ``learned-claim``: the learned matcher that lets an object about to go to the bin take a goal
 # it looks more like than what holds it (``MatcherConfig.claim_margin``, session 39); the
-# learned agent's matcher since session 41.
+# learned agent's matcher in sessions 41-43.
 # ``learned-claim-volume``: ``learned-claim`` with ``learned-volume``'s cues (session 42: a soup
 # can target binned while a plum took its goal was the commonest pair in both clutter rows).
 # ``learned-claim-flip``: ``learned-claim`` with ``learned-flip``'s half-turn check (session 44:
-# half-turned screwdrivers and spoons carried rot's rotation error over 10 degrees).
+# half-turned screwdrivers and spoons carried rot's rotation error over 10 degrees); the
+# learned agent's matcher since session 44.
 LEARNED_MATCHERS = (
     "learned",
     "learned-flip",
@@ -50,9 +51,9 @@ MATCHER_HELP = {
     "learned": "no claim before the bin",
     "learned-flip": "half-turn check in the turn estimate",
     "learned-volume": "volume cues",
-    "learned-claim": "an object bound for the bin may take a goal it looks more like; the learned agent's",
+    "learned-claim": "an object bound for the bin may take a goal it looks more like",
     "learned-claim-volume": "learned-claim with volume cues",
-    "learned-claim-flip": "learned-claim with the half-turn check",
+    "learned-claim-flip": "learned-claim with the half-turn check; the learned agent's",
     "oracle": "simulator identities; the default with the oracle segmenter",
 }
 

@@ -96,16 +96,17 @@ class MatcherConfig:
     # instance (``tracking.inherited_pairings``); None pairs from the look alone.
     tracking: TrackingConfig | None = field(default_factory=TrackingConfig)
     # The turn estimate settles half-turn ambiguities with the overlay shifted up to this many
-    # cells (15: 3 cm; ``rotation._settle_flip``); 0 leaves it off, as in Table 2's agent. The
-    # ``learned-flip`` matcher turns it on (session 30).
+    # cells (15: 3 cm; ``rotation._settle_flip``); 0 leaves it off. The ``learned-flip``
+    # matcher turns it on (session 30), and ``learned-claim-flip``, the learned agent's since
+    # session 44.
     half_turn_shift_cells: int = 0
     # Before the bin, an unpaired object that looks more like a goal than what is paired with it
     # (raw similarity, or the look it inherited, plus this margin) takes that goal
     # (:meth:`LearnedMatcher.outclaimed_goal`). The unmoved objects' prior (``still_bonus``) had
     # kept a plum on a screwdriver's goal (similarity 1.11) while the screwdriver, uncovered
     # since the first pairing, scored 1.57 against it and went to the bin (rot-clutter-sel
-    # episode 37, session 39). None leaves it off (``--matcher learned``); ``learned-claim``,
-    # the learned agent's matcher since session 41, sets 0.
+    # episode 37, session 39). None leaves it off (``--matcher learned``); ``learned-claim``
+    # and ``learned-claim-flip`` (the learned agent's matcher since session 44) set 0.
     claim_margin: float | None = None
 
 

@@ -37,6 +37,12 @@ CENTRE_SHIFT_MAX = 0.03  # m: a grasp is moved at most this far along its closin
 # 48), tennis ball 6.0-7.2, padlock 4.6-8.1, cube 6.3-8.6 (7.9-8.6 where it jammed), brick
 # 5.6-9.6 (8.1-9.6 where it jammed). The open hand is 8 cm.
 WIDE_TARGET = 0.079
+# m: of the clear grasps, one across a narrower strip than this is taken before a wider one
+# (``keep_clear``). 40 grasps of a lone foam brick (``tools/release_trials.py --widths``,
+# session 44): all 28 below 7.5 cm were held and let go of; of the 12 at 7.8-7.9 cm, one stuck
+# in the open hand and two were not held. In the rot-swap runs of sessions 43-44, 7 of 8
+# stuck places were the brick, which the network likes to grasp across its 7.8 cm length.
+SNUG_TARGET = 0.075
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 # With ``keep_clear``, a grasp where the target's top (within GRASP_TOP_RADIUS) is lower than
 # THIN_SHARE of its top over the whole mask (the TOP_PERCENTILE height, robust to depth noise)
@@ -264,6 +270,7 @@ class PushGraspPolicy:
         order = _best_first(scores.reshape(-1), CLEAR_CANDIDATES)
         points, thin_fallback = None, None
         top = float(np.percentile(height[mask], TOP_PERCENTILE)) if mask.any() else 0.0  # the target's, for _thin
+        wide = None  # the first clear grasp on a thick part across a strip SNUG_TARGET or wider
         for index in order:
             head, rot, row, col = (int(v) for v in np.unravel_index(int(index), scores.shape))
             d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
@@ -275,11 +282,19 @@ class PushGraspPolicy:
             thin = self._thin(d, height, mask, top)
             if thin_fallback is not None and (thin or d.primitive == "push"):
                 continue  # only a clear grasp on a thick part beats the thin one now
+            snug = self._width(d) < SNUG_TARGET
+            if wide is not None and (thin or d.primitive == "push" or not snug):
+                continue  # only a snug clear grasp on a thick part beats the wide one now
             if self._hits(points, d) or self._out_of_reach(d):
                 continue
-            if not thin:
+            if not thin and (snug or d.primitive == "push"):
                 return d
+            if not thin:
+                wide = d
+                continue
             thin_fallback = d
+        if wide is not None:
+            return wide
         if thin_fallback is not None:
             thick = self._thick_grasp(scores, q, height, mask, top, points)
             return thick if thick is not None else replace(thin_fallback, thin=True)
@@ -332,15 +347,20 @@ class PushGraspPolicy:
             for x, y, yaw in self._failed
         )
 
+    def _width(self, d: Decision) -> float:
+        """The target's width across the closing axis of grasp ``d`` (m; 0 for a push or
+        without the target's cells)."""
+        if d.primitive != "grasp" or self._centre is None or not len(self._centre):
+            return 0.0
+        strip = _strip(self._centre, d.x, d.y, d.yaw)
+        return float(strip.max() - strip.min()) if strip.size else 0.0
+
     def _too_wide(self, d: Decision) -> bool:
         """Whether the target, across the closing axis of grasp ``d``, is as wide as the open
         hand (``WIDE_TARGET``): the fingers come down on it or wedge it between them, and a
         wedged object is not let go of at the place (a Rubik's cube turned 45 degrees to the
         axis, its 8.1 cm diagonal over the 8 cm opening, was carried off to the parking pose)."""
-        if d.primitive != "grasp" or self._centre is None or not len(self._centre):
-            return False
-        strip = _strip(self._centre, d.x, d.y, d.yaw)
-        return strip.size > 0 and float(strip.max() - strip.min()) >= WIDE_TARGET
+        return self._width(d) >= WIDE_TARGET
 
     def _thin(self, d: Decision, height: np.ndarray, mask: np.ndarray, object_top: float) -> bool:
         """Whether grasp ``d`` closes on a low part of the target, much lower than its
