@@ -40,8 +40,8 @@ WIDE_TARGET = 0.079
 # m: of the clear grasps, one across a narrower strip than this is taken before a wider one
 # (``keep_clear``). 40 grasps of a lone foam brick (``tools/release_trials.py --widths``,
 # session 44): all 28 below 7.5 cm were held and let go of; of the 12 at 7.8-7.9 cm, one stuck
-# in the open hand and two were not held. In the rot-swap runs of sessions 43-44, 7 of 8
-# stuck places were the brick, which the network likes to grasp across its 7.8 cm length.
+# in the open hand and two were not held. The network likes the brick across its 7.8 cm length;
+# so grasped, it stuck at its goal and was carried off the workspace (rot-swap episode 76).
 SNUG_TARGET = 0.075
 PUSH_END_MARGIN = 0.04  # m: pushes end this far inside the workspace
 # With ``keep_clear``, a grasp where the target's top (within GRASP_TOP_RADIUS) is lower than
@@ -231,8 +231,9 @@ class PushGraspPolicy:
         ``keep_clear``: of the ``CLEAR_CANDIDATES`` best actions, the first whose gripper meets
         no other standing object is taken (see ``_hits``): training rewards a held target and
         a changed scene, nothing else, so the network does not mind a hand that topples a
-        neighbour; and one on a thin part of the target only if no such grasp on a thick part
-        is left (``THIN_SHARE``). ``centre``: a grasp is slid along its closing axis to the
+        neighbour; one on a thin part of the target only if no such grasp on a thick part
+        is left (``THIN_SHARE``); and one across a strip ``SNUG_TARGET`` or wider only if no
+        snug one on a thick part is left among those candidates. ``centre``: a grasp is slid along its closing axis to the
         middle of the target between the open fingers (``centred_grasp``). ``workspace``: the grid these maps
         cover, if not the policy's own (the same size, moved to reach an object off it; the
         network is fully convolutional, so only the pixel-to-world geometry changes).
