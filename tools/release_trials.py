@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from declutter.agents.graspers.learned import DEFAULT_WEIGHTS
-from declutter.policies.push_grasp.policy import PushGraspPolicy, _strip
+from declutter.policies.push_grasp.policy import PushGraspPolicy, strip_width
 from declutter.simulation.heightmap import project_heightmap, project_label_map
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.primitives import Primitives
@@ -51,8 +51,7 @@ def main() -> None:
         own = (img.segmentation == body).astype(np.int32) - 1
         mask = project_label_map(own, img.depth, img.intrinsics, img.extrinsics, ws) == 0
         d = policy.decide(color, height, mask, keep_clear=True, centre=True)
-        strip = _strip(ws.mask_xy(mask), d.x, d.y, d.yaw)
-        width = float(strip.max() - strip.min()) if strip.size else float("nan")
+        width = strip_width(ws.mask_xy(mask), d.x, d.y, d.yaw)
         prim = Primitives(world)
         grasp = prim.grasp(d.x, d.y, d.yaw, d.z)
         if not grasp.success:

@@ -331,7 +331,7 @@ def test_bin_wall_points_line_the_walls_tops():
 
 @pytest.mark.parametrize("long_along_rows", [True, False])
 def test_a_clear_grasp_across_the_narrow_side_comes_before_one_across_a_strip_near_the_open_hand(long_along_rows):
-    from declutter.policies.push_grasp.policy import SNUG_TARGET, _strip
+    from declutter.policies.push_grasp.policy import SNUG_TARGET, strip_width
 
     color = np.full((256, 256, 3), 90, np.uint8)
     height = np.zeros((256, 256), np.float32)
@@ -345,11 +345,9 @@ def test_a_clear_grasp_across_the_narrow_side_comes_before_one_across_a_strip_ne
     policy = PushGraspPolicy(PushGraspNet(TINY))
     d = policy.decide(color, height, brick, q=q, keep_clear=True, centre=True)
     ws = WorkspaceConfig()
-    strip = _strip(ws.mask_xy(brick), d.x, d.y, d.yaw)
-    assert d.primitive == "grasp" and float(strip.max() - strip.min()) < SNUG_TARGET
-    other = _strip(ws.mask_xy(brick), d.x, d.y, d.yaw + math.pi / 2)
-    assert float(other.max() - other.min()) >= SNUG_TARGET  # the long side was there to take
+    cells = ws.mask_xy(brick)
+    assert d.primitive == "grasp" and 0 < strip_width(cells, d.x, d.y, d.yaw) < SNUG_TARGET
+    assert strip_width(cells, d.x, d.y, d.yaw + math.pi / 2) >= SNUG_TARGET  # the long side was there to take
     x, y = ws.to_world(128, 128)
-    favourite = _strip(ws.mask_xy(brick), x, y, TINY.angle(0))
-    favourite_snug = float(favourite.max() - favourite.min()) < SNUG_TARGET
+    favourite_snug = strip_width(cells, x, y, TINY.angle(0)) < SNUG_TARGET
     assert d.rotation == (0 if favourite_snug else TINY.rotations // 4)

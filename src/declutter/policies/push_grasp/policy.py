@@ -67,6 +67,13 @@ def _strip(points: np.ndarray, x: float, y: float, yaw: float) -> np.ndarray:
     return u[(np.abs(v) < CENTRE_SLAB) & (np.abs(u) < FINGER_INNER + 0.01)]
 
 
+def strip_width(points: np.ndarray, x: float, y: float, yaw: float) -> float:
+    """Width (m) of the target strip between the open fingers of a grasp (``_strip``), as
+    ``WIDE_TARGET`` and ``SNUG_TARGET`` judge it; 0 when no target cell lies there."""
+    strip = _strip(points, x, y, yaw)
+    return float(strip.max() - strip.min()) if strip.size else 0.0
+
+
 def centred_grasp(points: np.ndarray, x: float, y: float, yaw: float) -> tuple[float, float]:
     """(x, y) slid along the closing axis to the middle of the target strip between the open
     fingers, if the strip fits between them (at most ``CENTRE_SHIFT_MAX``; twice, so a grasp far
@@ -288,9 +295,9 @@ class PushGraspPolicy:
                 continue  # only a snug clear grasp on a thick part beats the wide one now
             if self._hits(points, d) or self._out_of_reach(d):
                 continue
-            if not thin and (snug or d.primitive == "push"):
-                return d
             if not thin:
+                if snug:  # a push is snug too (no width)
+                    return d
                 wide = d
                 continue
             thin_fallback = d
@@ -353,8 +360,7 @@ class PushGraspPolicy:
         without the target's cells)."""
         if d.primitive != "grasp" or self._centre is None or not len(self._centre):
             return 0.0
-        strip = _strip(self._centre, d.x, d.y, d.yaw)
-        return float(strip.max() - strip.min()) if strip.size else 0.0
+        return strip_width(self._centre, d.x, d.y, d.yaw)
 
     def _too_wide(self, d: Decision) -> bool:
         """Whether the target, across the closing axis of grasp ``d``, is as wide as the open
