@@ -293,16 +293,21 @@ def test_an_object_where_the_goal_image_sees_nothing_goes_first():
     assert _sequencer(ExactGEDScorer()).rank(blind) == [2, 1]
 
 
-def _ordered_with_strays(monkeypatch, top_split: bool, unfilled: list[int]) -> list[int]:
+def _ordered_with_strays(
+    monkeypatch, top_split: bool, unfilled: list[int], strays_first: bool = False, endgame: bool = False
+) -> list[int]:
     """``order`` on a stubbed perception: target 1 (paired, its goal free), non-target 2 and one
     stray off the workspace."""
+    import dataclasses
+
     import declutter.agents.sequencers.graph as graph
 
     current = _map((0.6, 0.0, 0.02, 1), (0.4, 0.0, 0.02, 2))
     goal = _map((0.6, 0.15, 0.02, 1), (0.35, -0.15, 0.02, 3))
-    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set(), unfilled=unfilled)
+    scene = PerceivedScene(current, goal, {1: 1, 2: None}, done=set(), unfilled=unfilled, endgame=endgame)
     monkeypatch.setattr(graph, "perceive", lambda *args, **kwargs: scene)
     seq = _sequencer(ExactGEDScorer())
+    seq.cfg = dataclasses.replace(seq.cfg, strays_first=strays_first)
     seq.segmenter.top_split = top_split
     seq.segmenter.last_strays = np.full((4, 4), -1, np.int32)
     seq.segmenter.last_strays[0, 0] = 0
@@ -317,6 +322,18 @@ def test_with_the_top_split_a_stray_comes_before_unpaired_objects_while_a_goal_i
     # Without the top split, or with every goal filled, strays come last.
     assert _ordered_with_strays(monkeypatch, False, [3])[-1] == STRAY_BASE
     assert _ordered_with_strays(monkeypatch, True, [])[-1] == STRAY_BASE
+
+
+def test_with_strays_first_a_stray_comes_back_before_anything_until_the_endgame(monkeypatch):
+    from declutter.agents.graspers.masks import STRAY_BASE
+
+    # rot-sel episode 49: off the workspace, the cube was no candidate for its goal, and a soup
+    # can took it. Every goal filled or not, the stray comes first ...
+    assert _ordered_with_strays(monkeypatch, True, [3], strays_first=True)[0] == STRAY_BASE
+    assert _ordered_with_strays(monkeypatch, True, [], strays_first=True)[0] == STRAY_BASE
+    # ... but last in the endgame, and last without the top split.
+    assert _ordered_with_strays(monkeypatch, True, [], strays_first=True, endgame=True)[-1] == STRAY_BASE
+    assert _ordered_with_strays(monkeypatch, False, [], strays_first=True)[-1] == STRAY_BASE
 
 
 def test_an_unpaired_object_claims_the_goal_its_matcher_says_it_outlooks():

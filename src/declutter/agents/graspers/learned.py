@@ -85,6 +85,8 @@ class LearnedGrasper(Grasper):
         self._last_grid = grid
         self.last = d.to_dict()
         info = {"object": obj, "q": d.q, "rotation": d.rotation, "thin": d.thin}
+        if d.crowded:
+            info["crowded"] = True
         if grid != home:
             info["grid_centre"] = grid.center
         return Action(d.primitive, d.x, d.y, d.yaw, d.z, info=info)

@@ -107,6 +107,12 @@ class GraphSequencerConfig:
     # Targets whose free goal has objects still to move close beside it come after the others
     # (``PerceivedScene.goal_crowded``; session 43).
     crowded_last: bool = True
+    # Objects seen off the workspace within reach (strays) come first until the endgame, not
+    # only while a goal is unfilled: off the workspace, a target is no candidate for its goal,
+    # and what else looks like that goal takes it. A Rubik's cube a stuck place left by the
+    # workspace's edge lost its goal to a soup can, a non-target, and when brought back at the
+    # end went to the bin (rot-sel episode 49, session 45). False: session 38's rule.
+    strays_first: bool = True
 
 
 class GraphSequencer(Sequencer):
@@ -163,12 +169,14 @@ class GraphSequencer(Sequencer):
         self.last_image_labels, self.last_scene = scene.image_labels, scene
         ranked = self.rank(scene)
         self._count_visit(scene, ranked)
-        # Objects seen off the workspace within reach come last: nothing on the workspace is left
-        # to move when a grasper reaches them, and the placer brings them back onto it.
+        # Objects seen off the workspace within reach come last in the endgame (and otherwise
+        # first, ``strays_first``); the placer brings them back onto it.
         self.last_strays = self.segmenter.last_strays
         if self.last_strays is not None:
             strays = [STRAY_BASE + k for k in instance_ids(self.last_strays)]
-            if strays and self.segmenter.top_split and scene.unfilled and not scene.endgame:
+            if strays and self.segmenter.top_split and self.cfg.strays_first and not scene.endgame:
+                ranked = strays + ranked
+            elif strays and self.segmenter.top_split and scene.unfilled and not scene.endgame:
                 # A stray may be the object of a goal nothing fills: it comes back before the
                 # unpaired objects, which wait for that goal in buffers. With the tennis ball
                 # off the workspace, a spoon went from buffer to buffer 2 cm apart for 40
