@@ -370,4 +370,4 @@ def test_keep_clear_looks_past_the_best_candidates_for_a_clear_grasp_before_shov
     height[96:113, 110:146] = 0.03  # and beyond both its ends: no grasp is clear
     height[143:160, 110:146] = 0.03
     d = PushGraspPolicy(PushGraspNet(TINY)).decide(color, height, mask, q=q, keep_clear=True)
-    assert d.primitive == "push" or d.crowded
+    assert d.primitive == "grasp" and d.rotation in (3, 4, 5) and d.crowded  # the best, flagged

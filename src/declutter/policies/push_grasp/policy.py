@@ -326,25 +326,24 @@ class PushGraspPolicy:
     def _past_the_best(self, scores, q, height, mask, top: float, points) -> Decision | None:
         """When none of the ``CLEAR_CANDIDATES`` best actions is clear of the neighbours: the best
         clear grasp on a thick part of the target among the best grasps of each rotation
-        (``CLEAR_CANDIDATES`` in all), else the best clear push among the best pushes so found
-        (the paper's push, for a target clutter leaves no grasp on), else the best clear thin
-        grasp. A grasp whose open fingers come down on a neighbour shoves it: a tennis ball so
-        shoved rolled 24 cm, off the workspace and out of the arm's reach (rot-clutter-sel
-        episode 92, session 45)."""
+        (``CLEAR_CANDIDATES`` in all), else the best clear thin one. A grasp whose open fingers
+        come down on a neighbour shoves it: a tennis ball so shoved rolled 24 cm, off the
+        workspace and out of the arm's reach (rot-clutter-sel episode 92, session 45). Clear
+        pushes are not looked for: with them, 27 rot-clutter-sel episodes pushed 151 times
+        against 24 and completed 11 against 16 (session 45)."""
         thin_one = None
-        for head in (1, 0):
-            for rot, row, col in _best_of_each_rotation(scores[head], CLEAR_CANDIDATES // scores.shape[1]):
-                d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
-                if self._repeats(d) or self._too_wide(d) or self._hits(points, d):
-                    continue
-                thin = self._thin(d, height, mask, top)
-                if thin and thin_one is not None:
-                    continue
-                if self._out_of_reach(d):
-                    continue
-                if not thin:
-                    return d
-                thin_one = d
+        for rot, row, col in _best_of_each_rotation(scores[1], CLEAR_CANDIDATES // scores.shape[1]):
+            d = self._decision(1, rot, row, col, float(q[1, rot, row, col]), height, mask, False)
+            if self._repeats(d) or self._too_wide(d) or self._hits(points, d):
+                continue
+            thin = self._thin(d, height, mask, top)
+            if thin and thin_one is not None:
+                continue
+            if self._out_of_reach(d):
+                continue
+            if not thin:
+                return d
+            thin_one = d
         return None if thin_one is None else replace(thin_one, thin=True)
 
     def _thick_grasp(self, scores, q, height, mask, top: float, points) -> Decision | None:
