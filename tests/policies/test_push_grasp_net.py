@@ -353,21 +353,18 @@ def test_a_clear_grasp_across_the_narrow_side_comes_before_one_across_a_strip_ne
     assert d.rotation == (0 if favourite_snug else TINY.rotations // 4)
 
 
-def test_keep_clear_looks_past_the_best_candidates_for_a_clear_grasp_before_shoving_a_neighbour():
-    # rot-clutter-sel episode 92 (session 45): none of the best candidates was clear, the best
-    # was taken, and its finger shoved a tennis ball off the workspace.
+def test_keep_clear_flags_a_grasp_none_of_whose_candidates_is_clear_of_the_neighbours():
     color = np.full((256, 256, 3), 90, np.uint8)
     height = np.zeros((256, 256), np.float32)
     height[118:138, 118:138] = 0.05  # a 4 cm cube
     mask = height > 0.01
-    height[110:146, 143:160] = 0.03  # neighbours 1 cm off both its sides along y
-    height[110:146, 96:113] = 0.03
     q = torch.zeros(2, TINY.rotations, 128, 128)
-    q[1, 3:6, 59:69, 59:69] = 2.0  # closing along y, onto the neighbours: 300 candidates
-    q[1, 0, 59:69, 59:69] = 1.0  # closing along x, clear of them
-    d = PushGraspPolicy(PushGraspNet(TINY)).decide(color, height, mask, q=q, keep_clear=True)
-    assert d.primitive == "grasp" and d.rotation == 0 and not d.crowded
-    height[96:113, 110:146] = 0.03  # and beyond both its ends: no grasp is clear
+    q[1, 3:6, 59:69, 59:69] = 2.0  # closing along y
+    policy = PushGraspPolicy(PushGraspNet(TINY))
+    assert not policy.decide(color, height, mask, q=q, keep_clear=True).crowded  # alone: clear
+    height[110:146, 143:160] = 0.03  # neighbours 1 cm off both its sides along y, and its ends
+    height[110:146, 96:113] = 0.03
+    height[96:113, 110:146] = 0.03
     height[143:160, 110:146] = 0.03
-    d = PushGraspPolicy(PushGraspNet(TINY)).decide(color, height, mask, q=q, keep_clear=True)
+    d = policy.decide(color, height, mask, q=q, keep_clear=True)
     assert d.primitive == "grasp" and d.rotation in (3, 4, 5) and d.crowded  # the best, flagged

@@ -127,15 +127,6 @@ def _best_first(flat: np.ndarray, k: int) -> np.ndarray:
     return order[np.argsort(-flat[order], kind="stable")]
 
 
-def _best_of_each_rotation(scores: np.ndarray, k: int) -> list[tuple[int, int, int]]:
-    """(rotation, row, col) of the ``k`` best finite cells of each rotation of ``scores``
-    (rotations, rows, cols), best first over all: the best actions overall may all turn one way,
-    the way a neighbour stands."""
-    picks = [(rot, int(i)) for rot in range(scores.shape[0]) for i in _best_first(scores[rot].reshape(-1), k)]
-    picks.sort(key=lambda p: -scores[p[0]].flat[p[1]])
-    return [(rot, *(int(v) for v in np.unravel_index(i, scores.shape[1:]))) for rot, i in picks]
-
-
 def _dilate(mask: np.ndarray, radius: int) -> np.ndarray:
     """Square dilation by ``radius`` cells (two separable max-pools: cheap at any radius)."""
     if radius <= 0:
@@ -316,35 +307,13 @@ class PushGraspPolicy:
         if thin_fallback is not None:
             thick = self._thick_grasp(scores, q, height, mask, top, points)
             return thick if thick is not None else replace(thin_fallback, thin=True)
-        clear = self._past_the_best(scores, q, height, mask, top, points) if points is not None else None
-        if clear is not None:
-            return clear
+        # None clear: the best, flagged. Looking further for a clear one lost more than it won
+        # (session 45, rot-clutter-sel): the best clear grasp of each rotation lost 6 of 8
+        # episodes traced and won none; clear pushes as well pushed 151 times against 24 in 27
+        # episodes, which completed 11 against 16.
         head, rot, row, col = (int(v) for v in best)
         d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
         return replace(d, crowded=True)
-
-    def _past_the_best(self, scores, q, height, mask, top: float, points) -> Decision | None:
-        """When none of the ``CLEAR_CANDIDATES`` best actions is clear of the neighbours: the best
-        clear grasp on a thick part of the target among the best grasps of each rotation
-        (``CLEAR_CANDIDATES`` in all), else the best clear thin one. A grasp whose open fingers
-        come down on a neighbour shoves it: a tennis ball so shoved rolled 24 cm, off the
-        workspace and out of the arm's reach (rot-clutter-sel episode 92, session 45). Clear
-        pushes are not looked for: with them, 27 rot-clutter-sel episodes pushed 151 times
-        against 24 and completed 11 against 16 (session 45)."""
-        thin_one = None
-        for rot, row, col in _best_of_each_rotation(scores[1], CLEAR_CANDIDATES // scores.shape[1]):
-            d = self._decision(1, rot, row, col, float(q[1, rot, row, col]), height, mask, False)
-            if self._repeats(d) or self._too_wide(d) or self._hits(points, d):
-                continue
-            thin = self._thin(d, height, mask, top)
-            if thin and thin_one is not None:
-                continue
-            if self._out_of_reach(d):
-                continue
-            if not thin:
-                return d
-            thin_one = d
-        return None if thin_one is None else replace(thin_one, thin=True)
 
     def _thick_grasp(self, scores, q, height, mask, top: float, points) -> Decision | None:
         """The best clear grasp on a thick part of the target, among the ``CLEAR_CANDIDATES``
