@@ -112,6 +112,7 @@ class Decision:
     z: float | None  # grasp-target height for a grasp
     explored: bool = False
     thin: bool = False  # taken on a thin part of the target, no clear thick grasp left (THIN_SHARE)
+    crowded: bool = False  # with keep_clear: no candidate's gripper was clear of the neighbours
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -306,8 +307,13 @@ class PushGraspPolicy:
         if thin_fallback is not None:
             thick = self._thick_grasp(scores, q, height, mask, top, points)
             return thick if thick is not None else replace(thin_fallback, thin=True)
+        # None clear: the best, flagged. Looking further for a clear one lost more than it won
+        # (session 45, rot-clutter-sel): the best clear grasp of each rotation lost 6 of 8
+        # episodes traced and won none; clear pushes as well pushed 151 times against 24 in 27
+        # episodes, which completed 11 against 16.
         head, rot, row, col = (int(v) for v in best)
-        return self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
+        d = self._decision(head, rot, row, col, float(q[head, rot, row, col]), height, mask, False)
+        return replace(d, crowded=True)
 
     def _thick_grasp(self, scores, q, height, mask, top: float, points) -> Decision | None:
         """The best clear grasp on a thick part of the target, among the ``CLEAR_CANDIDATES``
