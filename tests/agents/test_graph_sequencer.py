@@ -352,3 +352,9 @@ def test_an_unpaired_object_claims_the_goal_its_matcher_says_it_outlooks():
     assert seq.claim_goal(3) is None  # a piece of a paired object keeps what it has
     seq.matcher.outclaimed_goal = lambda i, match, keep: None
     assert seq.claim_goal(1) is None and seq.last_scene.match[2] == 1
+
+
+def test_the_strays_first_rule_is_chosen_by_sequencer_name():
+    assert not make_sequencer("simgnn").cfg.strays_first
+    on = make_sequencer("simgnn-strays-first")
+    assert on.cfg.strays_first and on.name == "simgnn-strays-first"

@@ -302,7 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--objects", default="test", help="train, test, all, or a folder of objects")
     ev.add_argument("--out", default="runs/eval")
     ev.add_argument(
-        "--sequencer", default=None, help="swap the sequencing part: oracle, simgnn, exact-ged, position-graph, none"
+        "--sequencer",
+        default=None,
+        help="swap the sequencing part: oracle, simgnn, simgnn-strays-first (strays back first until the endgame), exact-ged, position-graph, none",
     )
     ev.add_argument(
         "--segmenter",

@@ -111,8 +111,9 @@ class GraphSequencerConfig:
     # only while a goal is unfilled: off the workspace, a target is no candidate for its goal,
     # and what else looks like that goal takes it. A Rubik's cube a stuck place left by the
     # workspace's edge lost its goal to a soup can, a non-target, and when brought back at the
-    # end went to the bin (rot-sel episode 49, session 45). False: session 38's rule.
-    strays_first: bool = True
+    # end went to the bin (rot-sel episode 49, session 45). False: session 38's rule. On with
+    # ``--sequencer simgnn-strays-first``.
+    strays_first: bool = False
 
 
 class GraphSequencer(Sequencer):

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from declutter.agents.base import Sequencer
 
-SEQUENCERS = ("oracle", "simgnn", "exact-ged", "position-graph", "none")
+SEQUENCERS = ("oracle", "simgnn", "simgnn-strays-first", "exact-ged", "position-graph", "none")
 SIMGNN_WEIGHTS = Path(__file__).resolve().parents[2] / "assets" / "weights" / "simgnn"
 
 
@@ -32,8 +32,9 @@ def make_sequencer(
         return GraphSequencer(seg, match, ExactGEDScorer(), cfg, name=name)
     if name == "none":
         return GraphSequencer(seg, match, None, name=name)
-    if name == "simgnn":
+    if name in ("simgnn", "simgnn-strays-first"):
         from declutter.agents.sequencers.simgnn import SimGNNScorer
 
-        return GraphSequencer(seg, match, SimGNNScorer(weights or SIMGNN_WEIGHTS), name=name)
+        cfg = GraphSequencerConfig(strays_first=name == "simgnn-strays-first")
+        return GraphSequencer(seg, match, SimGNNScorer(weights or SIMGNN_WEIGHTS), cfg, name=name)
     raise ValueError(f"unknown sequencer {name!r}; choose from {', '.join(SEQUENCERS)}")
