@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field
 
 from declutter.agents.base import Action, Agent, Observation
 from declutter.agents.oracle.ground_truth import GroundTruth
+from declutter.evaluation.disturbances import Disturbances
 from declutter.simulation.camera import CameraImage
 from declutter.simulation.objects import ObjectModel
 from declutter.simulation.primitives import Primitives
@@ -104,6 +105,7 @@ def run_episode(
     agent.reset(ground_truth)
     lower_bound = planning_step_lower_bound(world, ep)
     counts = {"grasp": 0, "push": 0, "place": 0, "place_in_bin": 0}
+    disturbances = Disturbances()
     grasp_ok, steps, failure, decide_s = 0, 0, None, 0.0
     render = agent.needs_images or recorder is not None
     try:
@@ -127,7 +129,9 @@ def run_episode(
             if action.primitive == "done":
                 failure = action.info.get("why", "agent_done")
                 break
+            disturbances.before(world, ep)
             result = execute(prim, action)
+            disturbances.after(world, ep, action.primitive, result.reason)
             counts[action.primitive] += 1
             if action.primitive in ("grasp", "push"):
                 steps += 1
@@ -158,6 +162,7 @@ def run_episode(
         decision_s=decide_s,
         sim_steps=world.sim_steps - sim0,
         wall_time_s=time.time() - t0,
+        **disturbances.to_dict(),
     )
     if recorder is not None:
         recorder.frames.append(world.render().rgb)

@@ -12,7 +12,7 @@ import json
 import math
 from pathlib import Path
 
-from declutter.evaluation.failures import census, census_markdown
+from declutter.evaluation.failures import census, census_markdown, disturbance_markdown
 from declutter.evaluation.intervals import completion_interval
 from declutter.evaluation.runner import PAPER_TABLE2, atomic_write, read_episodes, table2_markdown
 from declutter.tasks.settings import SETTINGS
@@ -131,7 +131,9 @@ def write_report(root: Path) -> dict[str, Path]:
         "steps": root / "steps.png",
     }
     atomic_write(paths["table"], table2_markdown([s for s, _ in results]))
-    atomic_write(paths["failures"], census_markdown([(s["setting"], census(eps)) for s, eps in results]))
+    failures = census_markdown([(s["setting"], census(eps)) for s, eps in results])
+    disturbed = disturbance_markdown([(s["setting"], eps) for s, eps in results])
+    atomic_write(paths["failures"], failures + ("\n" + disturbed if disturbed else ""))
     for key, plot in (("completion", _plot_completion), ("clutter", _plot_clutter), ("steps", _plot_steps)):
         tmp = paths[key].with_name(f".{paths[key].name}.tmp.png")
         plot(results, tmp)

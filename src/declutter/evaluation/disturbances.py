@@ -1,0 +1,99 @@
+"""Which primitive undid what, for failure analysis: per episode and primitive, the goals it
+left unfilled, the objects it tipped over and those it sent beyond the arm's reach, and the
+primitives' outcomes.
+
+The census of where failed episodes ended (``failures.py``) says what went wrong, not when:
+a target in the bin may have been knocked onto its side by a neighbour's grasp, a carried
+spoon that slipped out of the hand, or a push. Traced, rot-clutter-sel episode 30 (session
+46) lost its soup can so: placed on its goal, it was hit by a spoon dropped on the way to the
+bin, lay on its side, was no longer recognised and went to the bin. Read from the
+simulator after each primitive, for the record only: the agent never sees it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass, field
+
+from declutter.evaluation.failures import HAND_HEIGHT_M
+from declutter.perception.inputs import within_stray_reach
+from declutter.simulation.world import World
+from declutter.tasks.metrics import COMPLETION_RADIUS, goal_fillers
+from declutter.tasks.scene import Episode
+
+TIPPED_DEG = 45.0  # as ``metrics.placements`` and ``unfinished_objects`` read "tipped"
+# An object whose extents differ by less than this ratio (a ball, a plum, a cube) looks the
+# same on any face: its tilt is no harm and is not counted.
+COMPACT_RATIO = 1.25
+EVENTS = ("unfilled", "tipped", "out_of_reach", "lost")
+
+
+@dataclass(frozen=True)
+class SceneState:
+    """What ``Disturbances`` compares before and after a primitive."""
+
+    filled: dict[int, int]  # goal owner -> what fills its goal within the completion radius
+    in_hand: frozenset[int]
+    tipped: frozenset[int]
+    out_of_reach: frozenset[int]
+    lost: frozenset[int]
+
+
+def scene_state(world: World, ep: Episode) -> SceneState:
+    """The goals filled and the objects tipped, beyond reach or off the table, leaving out what
+    hangs in the hand (it left its place on purpose) and what is in the bin."""
+    height = {b: float(world.pose(b)[0][2]) for b in ep.bodies}
+    in_hand = {b for b in ep.bodies if height[b] > HAND_HEIGHT_M and not world.in_bin(b)}
+    on_table = {b for b in ep.bodies if b not in in_hand and not world.in_bin(b)}
+    filled = {}
+    for owner, body in goal_fillers(world, ep).items():
+        pose, goal = world.planar_pose(body), ep.goal_poses[owner]
+        if body in on_table and math.hypot(pose.x - goal.x, pose.y - goal.y) < COMPLETION_RADIUS:
+            filled[owner] = body
+    tipped, beyond, lost = set(), set(), set()
+    for b in on_table:
+        size = sorted(ep.model_of(b).size)
+        if size[2] > COMPACT_RATIO * size[0] and world.tilt_deg(b) > TIPPED_DEG:
+            tipped.add(b)
+        if world.lost(b):
+            lost.add(b)
+        elif not world.in_workspace(b):
+            x, y = world.pose(b)[0][:2]
+            if not within_stray_reach(float(x), float(y)):
+                beyond.add(b)
+    return SceneState(filled, frozenset(in_hand), frozenset(tipped), frozenset(beyond), frozenset(lost))
+
+
+@dataclass
+class Disturbances:
+    """Counts by event and primitive, and each primitive's outcomes (``PrimitiveResult.reason``).
+
+    ``before`` then ``after`` around every executed primitive; ``to_dict`` for the record."""
+
+    events: dict[str, Counter] = field(default_factory=lambda: {e: Counter() for e in EVENTS})
+    outcomes: dict[str, Counter] = field(default_factory=dict)
+    _last: SceneState | None = None
+
+    def before(self, world: World, ep: Episode) -> None:
+        self._last = scene_state(world, ep)
+
+    def after(self, world: World, ep: Episode, primitive: str, reason: str) -> None:
+        if self._last is None:
+            raise RuntimeError("Disturbances.after() without before()")
+        now, was = scene_state(world, ep), self._last
+        # A placed object picked up again left its goal on purpose.
+        self.events["unfilled"][primitive] += sum(
+            o not in now.filled and b not in now.in_hand for o, b in was.filled.items()
+        )
+        self.events["tipped"][primitive] += len(now.tipped - was.tipped)
+        self.events["out_of_reach"][primitive] += len(now.out_of_reach - was.out_of_reach)
+        self.events["lost"][primitive] += len(now.lost - was.lost)
+        self.outcomes.setdefault(primitive, Counter())[reason] += 1
+        self._last = None
+
+    def to_dict(self) -> dict:
+        return {
+            "disturbances": {e: dict(sorted(c.items())) for e, c in self.events.items()},
+            "outcomes": {p: dict(sorted(c.items())) for p, c in sorted(self.outcomes.items())},
+        }

@@ -1,0 +1,64 @@
+import math
+
+import numpy as np
+import pytest
+
+from declutter.evaluation.disturbances import Disturbances, scene_state
+from declutter.simulation.objects import resolve_objects
+from declutter.simulation.world import PlanarPose
+from declutter.tasks.scene import Episode
+
+
+def _episode(world):
+    """A sugar box on its goal at (0.5, -0.1) and a non-target copy at (0.5, 0.15)."""
+    model = next(m for m in resolve_objects("train") if m.name == "004_sugar_box")
+    a = world.add_object(model, 0.5, -0.1, 0.0)
+    b = world.add_object(model, 0.5, 0.15, 0.0)
+    world.settle()
+    return Episode(
+        "test", 0, 0, [a, b], [model, model], [True, False], {a: PlanarPose(0.5, -0.1, 0.0)}, {}, np.zeros(1)
+    )
+
+
+def _put(world, body, x, y, z, tipped=False):
+    quat = world.p.getQuaternionFromEuler([math.pi / 2 if tipped else 0.0, 0.0, 0.0])
+    world.p.resetBasePositionAndOrientation(body, [x, y, z], quat)
+    world.p.resetBaseVelocity(body, [0, 0, 0], [0, 0, 0])
+
+
+def test_each_primitive_is_charged_with_what_it_undid(world):
+    ep = _episode(world)
+    box, copy = ep.bodies
+    log = Disturbances()
+    z = world.pose(box)[0][2]
+
+    log.before(world, ep)
+    _put(world, box, 0.5, -0.1, 0.3)  # lifted by a grasp: off its goal on purpose
+    log.after(world, ep, "grasp", "ok")
+    log.before(world, ep)
+    _put(world, box, 0.5, -0.1, z)  # set back down
+    log.after(world, ep, "place", "ok")
+    assert scene_state(world, ep).filled == {box: box}
+
+    log.before(world, ep)
+    _put(world, box, 0.62, -0.1, 0.05, tipped=True)  # knocked off and over by a push
+    log.after(world, ep, "push", "ok")
+    log.before(world, ep)
+    _put(world, copy, 0.5, -0.5, 0.05)  # flung beyond the arm's reach, on the table
+    log.after(world, ep, "place_in_bin", "dropped")
+
+    out = log.to_dict()
+    assert out["disturbances"]["unfilled"] == {"grasp": 0, "place": 0, "push": 1, "place_in_bin": 0}
+    assert out["disturbances"]["tipped"]["push"] == 1 and sum(out["disturbances"]["tipped"].values()) == 1
+    assert out["disturbances"]["out_of_reach"] == {"grasp": 0, "place": 0, "push": 0, "place_in_bin": 1}
+    assert out["outcomes"] == {
+        "grasp": {"ok": 1},
+        "place": {"ok": 1},
+        "place_in_bin": {"dropped": 1},
+        "push": {"ok": 1},
+    }
+
+
+def test_after_needs_a_before(world):
+    with pytest.raises(RuntimeError, match="before"):
+        Disturbances().after(world, _episode(world), "push", "ok")
