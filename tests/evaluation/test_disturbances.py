@@ -51,6 +51,7 @@ def test_each_primitive_is_charged_with_what_it_undid(world):
     assert out["disturbances"]["unfilled"] == {"grasp": 0, "place": 0, "push": 1, "place_in_bin": 0}
     assert out["disturbances"]["tipped"]["push"] == 1 and sum(out["disturbances"]["tipped"].values()) == 1
     assert out["disturbances"]["out_of_reach"] == {"grasp": 0, "place": 0, "push": 0, "place_in_bin": 1}
+    assert sum(out["disturbances"]["binned"].values()) == 0  # "dropped" on the way, not in the bin
     assert out["outcomes"] == {
         "grasp": {"ok": 1},
         "place": {"ok": 1},

@@ -26,7 +26,9 @@ TIPPED_DEG = 45.0  # as ``metrics.placements`` and ``unfinished_objects`` read "
 # An object whose extents differ by less than this ratio (a ball, a plum, a cube) looks the
 # same on any face: its tilt is no harm and is not counted.
 COMPACT_RATIO = 1.25
-EVENTS = ("unfilled", "tipped", "out_of_reach", "lost")
+# ``binned`` is no harm: objects newly in the bin, so that a ``place_in_bin`` reported "ok"
+# whose object fell on the way (onto the table, perhaps onto a placed target) shows.
+EVENTS = ("unfilled", "tipped", "out_of_reach", "lost", "binned")
 
 
 @dataclass(frozen=True)
@@ -38,14 +40,16 @@ class SceneState:
     tipped: frozenset[int]
     out_of_reach: frozenset[int]
     lost: frozenset[int]
+    in_bin: frozenset[int] = frozenset()
 
 
 def scene_state(world: World, ep: Episode) -> SceneState:
     """The goals filled and the objects tipped, beyond reach or off the table, leaving out what
     hangs in the hand (it left its place on purpose) and what is in the bin."""
     height = {b: float(world.pose(b)[0][2]) for b in ep.bodies}
-    in_hand = {b for b in ep.bodies if height[b] > HAND_HEIGHT_M and not world.in_bin(b)}
-    on_table = {b for b in ep.bodies if b not in in_hand and not world.in_bin(b)}
+    in_bin = {b for b in ep.bodies if world.in_bin(b)}
+    in_hand = {b for b in ep.bodies if height[b] > HAND_HEIGHT_M and b not in in_bin}
+    on_table = {b for b in ep.bodies if b not in in_hand and b not in in_bin}
     filled = {}
     for owner, body in goal_fillers(world, ep).items():
         pose, goal = world.planar_pose(body), ep.goal_poses[owner]
@@ -62,7 +66,9 @@ def scene_state(world: World, ep: Episode) -> SceneState:
             x, y = world.pose(b)[0][:2]
             if not within_stray_reach(float(x), float(y)):
                 beyond.add(b)
-    return SceneState(filled, frozenset(in_hand), frozenset(tipped), frozenset(beyond), frozenset(lost))
+    return SceneState(
+        filled, frozenset(in_hand), frozenset(tipped), frozenset(beyond), frozenset(lost), frozenset(in_bin)
+    )
 
 
 @dataclass
@@ -89,6 +95,7 @@ class Disturbances:
         self.events["tipped"][primitive] += len(now.tipped - was.tipped)
         self.events["out_of_reach"][primitive] += len(now.out_of_reach - was.out_of_reach)
         self.events["lost"][primitive] += len(now.lost - was.lost)
+        self.events["binned"][primitive] += len(now.in_bin - was.in_bin)
         self.outcomes.setdefault(primitive, Counter())[reason] += 1
         self._last = None
 
