@@ -63,3 +63,23 @@ def test_each_primitive_is_charged_with_what_it_undid(world):
 def test_after_needs_a_before(world):
     with pytest.raises(RuntimeError, match="before"):
         Disturbances().after(world, _episode(world), "push", "ok")
+
+
+def test_an_object_picked_up_lying_and_set_down_lying_is_not_counted(world):
+    ep = _episode(world)
+    box, _ = ep.bodies
+    log = Disturbances()
+    _put(world, box, 0.45, -0.1, 0.05, tipped=True)  # lying before the episode's first primitive
+    log.before(world, ep)
+    _put(world, box, 0.45, -0.1, 0.3, tipped=True)  # picked up
+    log.after(world, ep, "grasp", "ok")
+    log.before(world, ep)
+    _put(world, box, 0.6, -0.1, 0.05, tipped=True)  # set down as it was held
+    log.after(world, ep, "place", "ok")
+    log.before(world, ep)
+    _put(world, box, 0.6, -0.1, 0.08)  # stood up by a push, then knocked over again
+    log.after(world, ep, "push", "ok")
+    log.before(world, ep)
+    _put(world, box, 0.6, -0.1, 0.05, tipped=True)
+    log.after(world, ep, "grasp", "nothing_grasped")
+    assert log.to_dict()["disturbances"]["tipped"] == {"grasp": 1, "place": 0, "push": 0}

@@ -80,9 +80,19 @@ class Disturbances:
     events: dict[str, Counter] = field(default_factory=lambda: {e: Counter() for e in EVENTS})
     outcomes: dict[str, Counter] = field(default_factory=dict)
     _last: SceneState | None = None
+    # Bodies tipped / beyond reach / lost when last seen out of the hand: an object lying on
+    # its side when picked up and set down so is no harm of the place.
+    _marked: dict[str, set] = field(default_factory=lambda: {e: set() for e in ("tipped", "out_of_reach", "lost")})
+
+    def _remember(self, state: SceneState, ep: Episode) -> None:
+        seen = set(ep.bodies) - state.in_hand
+        for e, marked in self._marked.items():
+            marked.difference_update(seen)
+            marked.update(getattr(state, e))
 
     def before(self, world: World, ep: Episode) -> None:
         self._last = scene_state(world, ep)
+        self._remember(self._last, ep)
 
     def after(self, world: World, ep: Episode, primitive: str, reason: str) -> None:
         if self._last is None:
@@ -92,9 +102,9 @@ class Disturbances:
         self.events["unfilled"][primitive] += sum(
             o not in now.filled and b not in now.in_hand for o, b in was.filled.items()
         )
-        self.events["tipped"][primitive] += len(now.tipped - was.tipped)
-        self.events["out_of_reach"][primitive] += len(now.out_of_reach - was.out_of_reach)
-        self.events["lost"][primitive] += len(now.lost - was.lost)
+        for e, marked in self._marked.items():
+            self.events[e][primitive] += len(getattr(now, e) - marked)
+        self._remember(now, ep)
         self.events["binned"][primitive] += len(now.in_bin - was.in_bin)
         self.outcomes.setdefault(primitive, Counter())[reason] += 1
         self._last = None
