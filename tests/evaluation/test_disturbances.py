@@ -40,7 +40,7 @@ def test_each_primitive_is_charged_with_what_it_undid(world):
     log.after(world, ep, "place", "ok")
     assert scene_state(world, ep).filled == {box: box}
 
-    log.before(world, ep)
+    log.before(world, ep, (0.51, -0.1))  # a push at the box itself
     _put(world, box, 0.62, -0.1, 0.05, tipped=True)  # knocked off and over by a push
     log.after(world, ep, "push", "ok")
     log.before(world, ep)
@@ -52,6 +52,13 @@ def test_each_primitive_is_charged_with_what_it_undid(world):
     assert out["disturbances"]["tipped"]["push"] == 1 and sum(out["disturbances"]["tipped"].values()) == 1
     assert out["disturbances"]["out_of_reach"] == {"grasp": 0, "place": 0, "push": 0, "place_in_bin": 1}
     assert sum(out["disturbances"]["binned"].values()) == 0  # "dropped" on the way, not in the bin
+    push = {"action": 2, "primitive": "push", "reason": "ok", "object": "004_sugar_box", "own": True}
+    bin_drop = {"action": 3, "primitive": "place_in_bin", "reason": "dropped", "object": "004_sugar_box", "own": False}
+    assert out["disturbance_log"] == [
+        {**push, "event": "unfilled"},
+        {**push, "event": "tipped"},
+        {**bin_drop, "event": "out_of_reach"},
+    ]
     assert out["outcomes"] == {
         "grasp": {"ok": 1},
         "place": {"ok": 1},

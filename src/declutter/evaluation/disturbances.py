@@ -16,6 +16,8 @@ import math
 from collections import Counter
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from declutter.evaluation.failures import HAND_HEIGHT_M
 from declutter.perception.inputs import within_stray_reach
 from declutter.simulation.world import World
@@ -29,6 +31,7 @@ COMPACT_RATIO = 1.25
 # ``binned`` is no harm: objects newly in the bin, so that a ``place_in_bin`` reported "ok"
 # whose object fell on the way (onto the table, perhaps onto a placed target) shows.
 EVENTS = ("unfilled", "tipped", "out_of_reach", "lost", "binned")
+OWN_RADIUS = 0.05  # m: the object nearest a grasp or push point, this near, is the primitive's own
 
 
 @dataclass(frozen=True)
@@ -79,7 +82,13 @@ class Disturbances:
 
     events: dict[str, Counter] = field(default_factory=lambda: {e: Counter() for e in EVENTS})
     outcomes: dict[str, Counter] = field(default_factory=dict)
+    # One entry per harm (not ``binned``): the index of the executed primitive in the episode,
+    # the primitive, its outcome, the event, the object and
+    # whether it was the primitive's own (held, or the nearest to a grasp or push point).
+    log: list[dict] = field(default_factory=list)
     _last: SceneState | None = None
+    _own: int | None = None
+    _calls: int = 0
     # Bodies tipped / beyond reach / lost when last seen out of the hand: an object lying on
     # its side when picked up and set down so is no harm of the place.
     _marked: dict[str, set] = field(default_factory=lambda: {e: set() for e in ("tipped", "out_of_reach", "lost")})
@@ -90,21 +99,31 @@ class Disturbances:
             marked.difference_update(seen)
             marked.update(getattr(state, e))
 
-    def before(self, world: World, ep: Episode) -> None:
+    def before(self, world: World, ep: Episode, xy: tuple[float, float] | None = None) -> None:
+        """``xy``: where a grasp or push acts; the object nearest to it (within ``OWN_RADIUS``)
+        is its own. What is in the hand is a place's own."""
         self._last = scene_state(world, ep)
         self._remember(self._last, ep)
+        self._own = next(iter(self._last.in_hand), None)
+        if xy is not None:
+            near = [(math.hypot(*(np.array(world.pose(b)[0][:2]) - xy)), b) for b in ep.bodies]
+            d, b = min(near, default=(math.inf, None))
+            self._own = b if d < OWN_RADIUS else None
 
     def after(self, world: World, ep: Episode, primitive: str, reason: str) -> None:
         if self._last is None:
             raise RuntimeError("Disturbances.after() without before()")
         now, was = scene_state(world, ep), self._last
         # A placed object picked up again left its goal on purpose.
-        self.events["unfilled"][primitive] += sum(
-            o not in now.filled and b not in now.in_hand for o, b in was.filled.items()
-        )
-        for e, marked in self._marked.items():
-            self.events[e][primitive] += len(getattr(now, e) - marked)
+        harmed = {"unfilled": {b for o, b in was.filled.items() if o not in now.filled and b not in now.in_hand}}
+        harmed.update({e: getattr(now, e) - marked for e, marked in self._marked.items()})
+        for e, bodies in harmed.items():
+            self.events[e][primitive] += len(bodies)
+            for b in sorted(bodies):
+                entry = {"action": self._calls, "primitive": primitive, "reason": reason, "event": e}
+                self.log.append({**entry, "object": ep.model_of(b).name, "own": b == self._own})
         self._remember(now, ep)
+        self._calls += 1
         self.events["binned"][primitive] += len(now.in_bin - was.in_bin)
         self.outcomes.setdefault(primitive, Counter())[reason] += 1
         self._last = None
@@ -113,4 +132,5 @@ class Disturbances:
         return {
             "disturbances": {e: dict(sorted(c.items())) for e, c in self.events.items()},
             "outcomes": {p: dict(sorted(c.items())) for p, c in sorted(self.outcomes.items())},
+            "disturbance_log": list(self.log),
         }

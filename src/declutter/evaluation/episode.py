@@ -129,7 +129,8 @@ def run_episode(
             if action.primitive == "done":
                 failure = action.info.get("why", "agent_done")
                 break
-            disturbances.before(world, ep)
+            acts_at = (action.x, action.y) if action.primitive in ("grasp", "push") else None
+            disturbances.before(world, ep, acts_at)
             result = execute(prim, action)
             disturbances.after(world, ep, action.primitive, result.reason)
             counts[action.primitive] += 1
