@@ -16,9 +16,12 @@ AGENTS = ("oracle", "learned")
 # Since session 41 its perception is ``learned-edge`` + ``learned-claim`` (README, "Learned
 # agent figures": rot-clutter-sel 51 of 100 with learned-edge, 52 with both, 38 with neither);
 # since session 44 the matcher is ``learned-claim-flip`` (the half-turn check: rot's rotation
-# error 11.1 -> 8.4 degrees, the sparse rows' completion the same within noise).
+# error 11.1 -> 8.4 degrees, the sparse rows' completion the same within noise); since session
+# 47 the sequencer is ``simgnn-strays-first`` (objects off the workspace come back first: 387
+# of 400 sparse and 54 of 100 clutter episodes against 386 and 51 on the same episodes, 14
+# gained and 10 lost, within noise; results/learned-experiments/s45-strays-first/).
 LEARNED_PARTS = {
-    "sequencer": "simgnn",
+    "sequencer": "simgnn-strays-first",
     "segmenter": "learned-edge",
     "matcher": "learned-claim-flip",
     "grasper": "learned",
@@ -26,7 +29,7 @@ LEARNED_PARTS = {
 }
 # What ``--agent learned`` ran before session 41. Records written then carry no ``parts``;
 # ``declutter eval`` resumes one only if its label meant the parts asked for now.
-LEARNED_PARTS_BEFORE_S41 = {**LEARNED_PARTS, "segmenter": "learned", "matcher": "learned"}
+LEARNED_PARTS_BEFORE_S41 = {**LEARNED_PARTS, "sequencer": "simgnn", "segmenter": "learned", "matcher": "learned"}
 GRASPERS = ("oracle", "learned", "heuristic")
 PLACERS = ("oracle", "learned")
 
