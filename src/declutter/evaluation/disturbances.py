@@ -83,8 +83,8 @@ class Disturbances:
     events: dict[str, Counter] = field(default_factory=lambda: {e: Counter() for e in EVENTS})
     outcomes: dict[str, Counter] = field(default_factory=dict)
     # One entry per harm (not ``binned``): the index of the executed primitive in the episode,
-    # the primitive, its outcome, the event, the object and
-    # whether it was the primitive's own (held, or the nearest to a grasp or push point).
+    # the primitive, its outcome, the event, the object and whether it was the primitive's own
+    # (held, or the nearest to a grasp or push point).
     log: list[dict] = field(default_factory=list)
     _last: SceneState | None = None
     _own: int | None = None

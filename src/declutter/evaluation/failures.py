@@ -82,12 +82,12 @@ PRIMITIVES = ("grasp", "push", "place", "place_in_bin")
 
 def disturbance_markdown(rows: list[tuple[str, list[dict]]]) -> str:
     """One line per (setting, records): each event of ``evaluation.disturbances`` summed over
-    the episodes that recorded it (sessions 46 on), by primitive, all episodes and failed ones."""
+    the episodes that recorded it (session 47 on), by primitive, all episodes and failed ones."""
     head = " / ".join(PRIMITIVES)
     out = [
         f"What each primitive undid ({head}; `disturbances` of the records that have it): goals "
         "filled before it and not after (what was picked up again not counted), objects it tipped "
-        "over (not balls or cubes), objects it sent beyond the arm's reach or off the table.",
+        "over (not balls, plums or cubes), objects it sent beyond the arm's reach or off the table.",
         "",
         "| setting | episodes recorded (failed) | "
         + " | ".join(f"{e.replace('_', ' ')}: all (failed)" for e in DISTURBANCE_EVENTS)
