@@ -90,3 +90,11 @@ def test_an_object_picked_up_lying_and_set_down_lying_is_not_counted(world):
     _put(world, box, 0.6, -0.1, 0.05, tipped=True)
     log.after(world, ep, "grasp", "nothing_grasped")
     assert log.to_dict()["disturbances"]["tipped"] == {"grasp": 1, "place": 0, "push": 0}
+
+
+def test_a_point_inside_a_footprint_is_on_it():
+    from declutter.evaluation.disturbances import _plane_distance
+
+    square = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]])
+    assert _plane_distance(square, (0.05, 0.05)) == 0.0  # 7 cm from every corner
+    assert _plane_distance(square, (0.13, 0.0)) == pytest.approx(0.03)

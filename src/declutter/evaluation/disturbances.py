@@ -17,6 +17,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import Delaunay, QhullError
 
 from declutter.evaluation.failures import HAND_HEIGHT_M
 from declutter.perception.inputs import within_stray_reach
@@ -31,7 +32,10 @@ COMPACT_RATIO = 1.25
 # ``binned`` is no harm: objects newly in the bin, so that a ``place_in_bin`` reported "ok"
 # whose object fell on the way (onto the table, perhaps onto a placed target) shows.
 EVENTS = ("unfilled", "tipped", "out_of_reach", "lost", "binned")
-OWN_RADIUS = 0.05  # m: the object nearest a grasp or push point, this near, is the primitive's own
+# m: the object whose collision surface comes this near a grasp or push point (in the table's
+# plane) is the primitive's own, the nearest such one if several: by its surface, not its
+# centre, as a grasp at a long screwdriver's end lies far from its centre.
+OWN_RADIUS = 0.02
 
 
 @dataclass(frozen=True)
@@ -74,6 +78,19 @@ def scene_state(world: World, ep: Episode) -> SceneState:
     )
 
 
+def _plane_distance(points: np.ndarray, xy) -> float:
+    """Distance (m) in the table's plane from ``xy`` to the footprint of ``points`` (the convex
+    hull of their shadow): 0 inside it, else to the nearest point (close enough for 2 cm)."""
+    d = float(np.hypot(*(points - np.asarray(xy)).T).min())
+    if d > 0.1 or len(points) < 4:
+        return d
+    try:
+        inside = Delaunay(points).find_simplex(np.asarray(xy, dtype=float)[None])[0] >= 0
+    except QhullError:  # the points lie on a line
+        return d
+    return 0.0 if inside else d
+
+
 @dataclass
 class Disturbances:
     """Counts by event and primitive, and each primitive's outcomes (``PrimitiveResult.reason``).
@@ -100,13 +117,14 @@ class Disturbances:
             marked.update(getattr(state, e))
 
     def before(self, world: World, ep: Episode, xy: tuple[float, float] | None = None) -> None:
-        """``xy``: where a grasp or push acts; the object nearest to it (within ``OWN_RADIUS``)
-        is its own. What is in the hand is a place's own."""
+        """``xy``: where a grasp or push acts; the object whose surface comes nearest to it
+        (within ``OWN_RADIUS``) is its own. What is in the hand is a place's own."""
         self._last = scene_state(world, ep)
         self._remember(self._last, ep)
         self._own = next(iter(self._last.in_hand), None)
         if xy is not None:
-            near = [(math.hypot(*(np.array(world.pose(b)[0][:2]) - xy)), b) for b in ep.bodies]
+            on_table = [b for b in ep.bodies if b not in self._last.in_hand and not world.in_bin(b)]
+            near = [(_plane_distance(world.surface_points(b)[:, :2], xy), b) for b in on_table]
             d, b = min(near, default=(math.inf, None))
             self._own = b if d < OWN_RADIUS else None
 
