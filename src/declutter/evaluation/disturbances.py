@@ -17,7 +17,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import Delaunay, QhullError
+from scipy.spatial import ConvexHull, Delaunay, QhullError
 
 from declutter.evaluation.failures import HAND_HEIGHT_M
 from declutter.perception.inputs import within_stray_reach
@@ -85,7 +85,8 @@ def _plane_distance(points: np.ndarray, xy) -> float:
     if d > 0.1 or len(points) < 4:
         return d
     try:
-        inside = Delaunay(points).find_simplex(np.asarray(xy, dtype=float)[None])[0] >= 0
+        hull = points[ConvexHull(points).vertices]
+        inside = Delaunay(hull).find_simplex(np.asarray(xy, dtype=float)[None])[0] >= 0
     except QhullError:  # the points lie on a line
         return d
     return 0.0 if inside else d
@@ -123,8 +124,15 @@ class Disturbances:
         self._remember(self._last, ep)
         self._own = next(iter(self._last.in_hand), None)
         if xy is not None:
-            on_table = [b for b in ep.bodies if b not in self._last.in_hand and not world.in_bin(b)]
-            near = [(_plane_distance(world.surface_points(b)[:, :2], xy), b) for b in on_table]
+            # Only objects whose bounding sphere, lying any way, could reach that far are
+            # measured (0.3 s a call for the 20 of a cluttered scene otherwise).
+            near = [
+                (_plane_distance(world.surface_points(b)[:, :2], xy), b)
+                for b in ep.bodies
+                if b not in self._last.in_hand
+                and not world.in_bin(b)
+                and math.dist(world.pose(b)[0][:2], xy) <= 0.5 * math.hypot(*ep.model_of(b).size) + OWN_RADIUS
+            ]
             d, b = min(near, default=(math.inf, None))
             self._own = b if d < OWN_RADIUS else None
 
