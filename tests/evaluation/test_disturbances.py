@@ -98,3 +98,20 @@ def test_a_point_inside_a_footprint_is_on_it():
     square = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]])
     assert _plane_distance(square, (0.05, 0.05)) == 0.0  # 7 cm from every corner
     assert _plane_distance(square, (0.13, 0.0)) == pytest.approx(0.03)
+
+
+def test_a_push_at_a_screwdrivers_tip_is_a_push_of_the_screwdriver(world):
+    model = next(m for m in resolve_objects("test") if m.name == "043_phillips_screwdriver")
+    body = world.add_object(model, 0.5, 0.0, 0.0)
+    world.settle()
+    ep = Episode("test", 0, 0, [body], [model], [True], {body: PlanarPose(0.5, 0.0, 0.0)}, {}, np.zeros(1))
+    points = world.surface_points(body)[:, :2]
+    tip = points[np.argmax(np.linalg.norm(points - world.pose(body)[0][:2], axis=1))]
+    assert np.linalg.norm(tip - world.pose(body)[0][:2]) > 0.5 * math.hypot(*model.size)  # past the box's half diagonal
+    log = Disturbances()
+    log.before(world, ep, tuple(tip))
+    _put(world, body, 0.6, 0.1, 0.05)
+    log.after(world, ep, "push", "ok")
+    assert log.to_dict()["disturbance_log"] == [
+        {"action": 0, "primitive": "push", "reason": "ok", "event": "unfilled", "object": model.name, "own": True}
+    ]

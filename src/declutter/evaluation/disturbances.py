@@ -15,12 +15,14 @@ from __future__ import annotations
 import math
 from collections import Counter
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay, QhullError
 
 from declutter.evaluation.failures import HAND_HEIGHT_M
 from declutter.perception.inputs import within_stray_reach
+from declutter.simulation.objects import ObjectModel
 from declutter.simulation.world import World
 from declutter.tasks.metrics import COMPLETION_RADIUS, goal_fillers
 from declutter.tasks.scene import Episode
@@ -78,6 +80,13 @@ def scene_state(world: World, ep: Episode) -> SceneState:
     )
 
 
+@lru_cache(maxsize=256)
+def _reach(model: ObjectModel) -> float:
+    """The farthest the object's collision surface lies from its origin (m): a screwdriver's
+    tip 16 cm, more than half its bounding box's diagonal (11 cm)."""
+    return float(np.linalg.norm(model.collision_points(), axis=1).max())
+
+
 def _plane_distance(points: np.ndarray, xy) -> float:
     """Distance (m) in the table's plane from ``xy`` to the footprint of ``points`` (the convex
     hull of their shadow): 0 inside it, else to the nearest point (close enough for 2 cm)."""
@@ -102,7 +111,7 @@ class Disturbances:
     outcomes: dict[str, Counter] = field(default_factory=dict)
     # One entry per harm (not ``binned``): the index of the executed primitive in the episode,
     # the primitive, its outcome, the event, the object and whether it was the primitive's own
-    # (held, or the nearest to a grasp or push point).
+    # (held, or the one whose footprint a grasp or push point lands on).
     log: list[dict] = field(default_factory=list)
     _last: SceneState | None = None
     _own: int | None = None
@@ -124,14 +133,14 @@ class Disturbances:
         self._remember(self._last, ep)
         self._own = next(iter(self._last.in_hand), None)
         if xy is not None:
-            # Only objects whose bounding sphere, lying any way, could reach that far are
-            # measured (0.3 s a call for the 20 of a cluttered scene otherwise).
+            # Only objects whose surface, lying any way, could reach that far from their origin
+            # are measured (0.3 s a call for the 20 of a cluttered scene otherwise).
             near = [
                 (_plane_distance(world.surface_points(b)[:, :2], xy), b)
                 for b in ep.bodies
                 if b not in self._last.in_hand
                 and not world.in_bin(b)
-                and math.dist(world.pose(b)[0][:2], xy) <= 0.5 * math.hypot(*ep.model_of(b).size) + OWN_RADIUS
+                and math.dist(world.pose(b)[0][:2], xy) <= _reach(ep.model_of(b)) + OWN_RADIUS
             ]
             d, b = min(near, default=(math.inf, None))
             self._own = b if d < OWN_RADIUS else None
