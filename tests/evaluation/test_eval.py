@@ -57,7 +57,7 @@ def test_graph_sequencer_runs_a_physical_episode(tmp_path):
 
 def test_a_resumed_run_keeps_only_records_of_the_parts_it_runs():
     """``learned`` meant other parts before session 41: its old records are not resumed into a
-    run of today's defaults, while a record naming the same parts explicitly is."""
+    run of today's defaults, while a record naming the same parts is."""
     from declutter.agents.registry import describe_parts
     from declutter.evaluation.runner import run_filter
 
@@ -69,6 +69,11 @@ def test_a_resumed_run_keeps_only_records_of_the_parts_it_runs():
     old_parts = run_filter("rot", 0, "learned", (None, "learned", "learned", None, None))
     assert not old_parts(old)  # another label, though the same parts
     explicit = {"seed": 0, "setting": "rot", "agent": "learned+seg-learned-edge+match-learned-claim"}
-    assert run_filter("rot", 0, "learned", (None, "learned-edge", "learned-claim", None, None))(explicit)
+    flags = (None, "learned-edge", "learned-claim", None, None)
+    # Written without parts, it ran that day's default sequencer (simgnn); since session 47 the
+    # default is simgnn-strays-first, so it is not part of a run of these flags now ...
+    assert not run_filter("rot", 0, "learned", flags)(explicit)
+    # ... while one that names the parts it ran is.
+    assert run_filter("rot", 0, "learned", flags)({**explicit, "parts": describe_parts("learned", *flags)})
     edge_only = {**explicit, "agent": "learned+seg-learned-edge"}  # ran the old default matcher
     assert not run_filter("rot", 0, "learned", (None, "learned-edge", None, None, None))(edge_only)
