@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from declutter.evaluation.disturbances import Disturbances, scene_state
+from declutter.evaluation.disturbances import Disturbances, disturbance_markdown, scene_state
 from declutter.simulation.objects import resolve_objects
 from declutter.simulation.world import PlanarPose
 from declutter.tasks.scene import Episode
@@ -115,3 +115,15 @@ def test_a_push_at_a_screwdrivers_tip_is_a_push_of_the_screwdriver(world):
     assert log.to_dict()["disturbance_log"] == [
         {"action": 0, "primitive": "push", "reason": "ok", "event": "unfilled", "object": model.name, "own": True}
     ]
+
+
+def test_the_disturbance_table_sums_what_each_primitive_undid():
+    def rec(done, unfilled_by_grasp, tipped_by_push):
+        d = {"unfilled": {"grasp": unfilled_by_grasp}, "tipped": {"push": tipped_by_push}}
+        return {"completed": done, "disturbances": d}
+
+    records = [rec(True, 1, 0), rec(False, 2, 3), {"completed": False}]  # the last from before session 46
+    table = disturbance_markdown([("rot-clutter-sel", records), ("rot", [{"completed": True}])])
+    assert "| rot-clutter-sel | 2 (1) | 3 (2) / 0 (0) / 0 (0) / 0 (0) | 0 (0) / 3 (3) / 0 (0) / 0 (0) |" in table
+    assert "| rot |" not in table
+    assert disturbance_markdown([("rot", [{"completed": True}])]) == ""

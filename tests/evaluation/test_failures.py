@@ -37,17 +37,3 @@ def test_the_census_counts_failed_episodes_only():
     assert c["non_targets"]["on the workspace"] == 1 and sum(c["non_targets"].values()) == 1
     table = census_markdown([("rot", c)])
     assert "| rot | 4 | 3 | 1 | 1 | 1 | 1 / 1 / 0 / 0 / 0 / 1 | 0 / 0 / 0 / 0 / 0 / 1 |" in table
-
-
-def test_the_disturbance_table_sums_what_each_primitive_undid():
-    from declutter.evaluation.failures import disturbance_markdown
-
-    def rec(done, unfilled_by_grasp, tipped_by_push):
-        d = {"unfilled": {"grasp": unfilled_by_grasp}, "tipped": {"push": tipped_by_push}}
-        return {"completed": done, "disturbances": d}
-
-    records = [rec(True, 1, 0), rec(False, 2, 3), {"completed": False}]  # the last from before session 46
-    table = disturbance_markdown([("rot-clutter-sel", records), ("rot", [{"completed": True}])])
-    assert "| rot-clutter-sel | 2 (1) | 3 (2) / 0 (0) / 0 (0) / 0 (0) | 0 (0) / 3 (3) / 0 (0) / 0 (0) |" in table
-    assert "| rot |" not in table
-    assert disturbance_markdown([("rot", [{"completed": True}])]) == ""

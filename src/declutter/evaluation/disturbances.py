@@ -20,20 +20,22 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay, QhullError
 
+from declutter.agents.base import PRIMITIVES as AGENT_PRIMITIVES
 from declutter.evaluation.failures import HAND_HEIGHT_M
 from declutter.perception.inputs import within_stray_reach
 from declutter.simulation.objects import ObjectModel
 from declutter.simulation.world import World
-from declutter.tasks.metrics import COMPLETION_RADIUS, goal_fillers
+from declutter.tasks.metrics import COMPLETION_RADIUS, TIPPED_DEG, goal_fillers
 from declutter.tasks.scene import Episode
 
-TIPPED_DEG = 45.0  # as ``metrics.placements`` and ``unfinished_objects`` read "tipped"
 # An object whose extents differ by less than this ratio (a ball, a plum, a cube) looks the
 # same on any face: its tilt is no harm and is not counted.
 COMPACT_RATIO = 1.25
 # ``binned`` is no harm: objects newly in the bin, so that a ``place_in_bin`` reported "ok"
 # whose object fell on the way (onto the table, perhaps onto a placed target) shows.
 EVENTS = ("unfilled", "tipped", "out_of_reach", "lost", "binned")
+HARMS = EVENTS[:-1]
+PRIMITIVES = tuple(p for p in AGENT_PRIMITIVES if p != "done")
 # m: the object whose collision surface comes this near a grasp or push point (in the table's
 # plane) is the primitive's own, the nearest such one if several: by its surface, not its
 # centre, as a grasp at a long screwdriver's end lies far from its centre.
@@ -49,7 +51,7 @@ class SceneState:
     tipped: frozenset[int]
     out_of_reach: frozenset[int]
     lost: frozenset[int]
-    in_bin: frozenset[int] = frozenset()
+    in_bin: frozenset[int]
 
 
 def scene_state(world: World, ep: Episode) -> SceneState:
@@ -139,7 +141,7 @@ class Disturbances:
                 (_plane_distance(world.surface_points(b)[:, :2], xy), b)
                 for b in ep.bodies
                 if b not in self._last.in_hand
-                and not world.in_bin(b)
+                and b not in self._last.in_bin
                 and math.dist(world.pose(b)[0][:2], xy) <= _reach(ep.model_of(b)) + OWN_RADIUS
             ]
             d, b = min(near, default=(math.inf, None))
@@ -169,3 +171,33 @@ class Disturbances:
             "outcomes": {p: dict(sorted(c.items())) for p, c in sorted(self.outcomes.items())},
             "disturbance_log": list(self.log),
         }
+
+
+def disturbance_markdown(rows: list[tuple[str, list[dict]]]) -> str:
+    """The table ``declutter report`` adds to ``failures.md``: one line per (setting, records),
+    each harm (``HARMS``) summed by primitive over the episodes that recorded it (session 47
+    on), all of them and the failed ones."""
+    head = " / ".join(PRIMITIVES)
+    out = [
+        f"What each primitive undid ({head}; `disturbances` of the records that have it): goals "
+        "filled before it and not after (what was picked up again not counted), objects it tipped "
+        "over (not balls, plums or cubes), objects it sent beyond the arm's reach or off the table.",
+        "",
+        "| setting | episodes recorded (failed) | "
+        + " | ".join(f"{e.replace('_', ' ')}: all (failed)" for e in HARMS)
+        + " |",
+        "|---|---|" + "---|" * len(HARMS),
+    ]
+    for name, records in rows:
+        have = [r for r in records if "disturbances" in r]
+        if not have:
+            continue
+        failed = [r for r in have if not r.get("completed")]
+        cells = []
+        for e in HARMS:
+            sums = [
+                [sum(r["disturbances"].get(e, {}).get(p, 0) for r in rs) for p in PRIMITIVES] for rs in (have, failed)
+            ]
+            cells.append(" / ".join(f"{a} ({b})" for a, b in zip(*sums)))
+        out.append(f"| {name} | {len(have)} ({len(failed)}) | " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n" if len(out) > 4 else ""

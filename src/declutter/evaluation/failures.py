@@ -74,36 +74,3 @@ def census_markdown(rows: list[tuple[str, dict]]) -> str:
             f"| {r['other']} | {t} | {n} |"
         )
     return "\n".join(out) + "\n"
-
-
-DISTURBANCE_EVENTS = ("unfilled", "tipped", "out_of_reach", "lost")
-PRIMITIVES = ("grasp", "push", "place", "place_in_bin")
-
-
-def disturbance_markdown(rows: list[tuple[str, list[dict]]]) -> str:
-    """One line per (setting, records): each event of ``evaluation.disturbances`` summed over
-    the episodes that recorded it (session 47 on), by primitive, all episodes and failed ones."""
-    head = " / ".join(PRIMITIVES)
-    out = [
-        f"What each primitive undid ({head}; `disturbances` of the records that have it): goals "
-        "filled before it and not after (what was picked up again not counted), objects it tipped "
-        "over (not balls, plums or cubes), objects it sent beyond the arm's reach or off the table.",
-        "",
-        "| setting | episodes recorded (failed) | "
-        + " | ".join(f"{e.replace('_', ' ')}: all (failed)" for e in DISTURBANCE_EVENTS)
-        + " |",
-        "|---|---|" + "---|" * len(DISTURBANCE_EVENTS),
-    ]
-    for name, records in rows:
-        have = [r for r in records if "disturbances" in r]
-        if not have:
-            continue
-        failed = [r for r in have if not r.get("completed")]
-        cells = []
-        for e in DISTURBANCE_EVENTS:
-            sums = [
-                [sum(r["disturbances"].get(e, {}).get(p, 0) for r in rs) for p in PRIMITIVES] for rs in (have, failed)
-            ]
-            cells.append(" / ".join(f"{a} ({b})" for a, b in zip(*sums)))
-        out.append(f"| {name} | {len(have)} ({len(failed)}) | " + " | ".join(cells) + " |")
-    return "\n".join(out) + "\n" if len(out) > 4 else ""

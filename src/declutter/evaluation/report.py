@@ -12,7 +12,8 @@ import json
 import math
 from pathlib import Path
 
-from declutter.evaluation.failures import census, census_markdown, disturbance_markdown
+from declutter.evaluation.disturbances import disturbance_markdown
+from declutter.evaluation.failures import census, census_markdown
 from declutter.evaluation.intervals import completion_interval
 from declutter.evaluation.runner import PAPER_TABLE2, atomic_write, read_episodes, table2_markdown
 from declutter.tasks.settings import SETTINGS

@@ -13,6 +13,7 @@ from declutter.simulation.world import World
 from declutter.tasks.scene import Episode, blocks
 
 COMPLETION_RADIUS = 0.05  # metres: a target counts as placed within this of its goal
+TIPPED_DEG = 45.0  # an object tilted past this from how it started lies tipped over (for the records)
 AT_GOAL_RADIUS = 0.02  # for the planning-step lower bound: a target needs no move
 AT_GOAL_YAW_DEG = 15.0
 
@@ -224,7 +225,7 @@ def placements(world: World, ep: Episode) -> list[dict]:
                 "position_error_cm": round(dist * 100, 2),
                 "rotation_error_deg": None if math.isnan(rot) else round(rot, 1),
                 "x_axis_yaw_error_deg": None if math.isnan(x_axis) else round(x_axis, 1),  # sessions 1-24's measure
-                "tipped": world.tilt_deg(body) > 45.0,
+                "tipped": world.tilt_deg(body) > TIPPED_DEG,
             }
         )
     return out
@@ -248,7 +249,7 @@ def unfinished_objects(world: World, ep: Episode) -> list[dict]:
             {
                 "object": model.name,
                 "target": unfilled,
-                "tipped": world.tilt_deg(who) > 45.0,
+                "tipped": world.tilt_deg(who) > TIPPED_DEG,
                 "lost": world.lost(who),
                 "in_workspace": world.in_workspace(who),
                 "in_bin": world.in_bin(who),
