@@ -39,6 +39,29 @@ def test_a_small_unpaired_piece_touching_a_paired_object_is_a_fragment():
     assert fragments(labels, {0: 5, 1: None, 2: None, 3: None}) == set()
 
 
+def test_a_piece_reaching_a_paired_object_over_raised_unlabelled_cells_is_a_fragment():
+    from declutter.graphs.perceived import fragments
+
+    labels = np.full((256, 256), -1, np.int32)
+    labels[100:130, 100:110] = 0  # a screwdriver's handle, paired
+    labels[140:148, 103:107] = 1  # its tip, 2 cm past the handle: the shaft between is unlabelled
+    height = np.zeros((256, 256))
+    height[100:130, 100:110] = 0.03
+    height[140:148, 103:107] = 0.006
+    match = {0: 5, 1: None}
+    assert fragments(labels, match) == set()  # touching nothing
+    assert fragments(labels, match, height) == set()  # table between
+    height[130:140, 104:106] = 0.008  # the shaft the heightmap shows
+    assert fragments(labels, match, height) == {1}
+    assert fragments(labels, {0: None, 1: None}, height) == set()  # the handle is no paired object
+    height[130:140, 104:106] = 0.003  # too low to be an object
+    assert fragments(labels, match, height) == set()
+    labels[140:148, 103:107] = -1
+    labels[150:158, 103:107] = 1  # 4 cm past the handle: too far
+    height[130:150, 104:106] = 0.008
+    assert fragments(labels, match, height) == set()
+
+
 def test_a_goal_is_unfilled_when_nothing_is_paired_with_it_or_covers_it():
     from declutter.graphs.perceived import unfilled_goals
 

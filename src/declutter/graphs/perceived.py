@@ -29,6 +29,17 @@ FRAGMENT_CELLS = 300  # 12 cm2: smaller unpaired pieces touching a paired object
 # from the handle's weight, and missed (rot episode 16; 22 of 26 screwdriver misses in 40 rot
 # episodes were on the shaft).
 FRAGMENT_RING_CELLS = 3
+# ... or reaching it through unlabelled cells standing this high above the table, at most
+# FRAGMENT_BRIDGE_CELLS steps (diagonals included): the learned segmenter loses the middle of a
+# screwdriver's thin shaft, which the heightmap still shows. The tip, cut off 1-3 cm from the
+# handle, was taken for a non-target; grasps at it closed on nothing and knocked the placed
+# screwdriver off its goal, 4-7 times in each of 6 of the first 50 rot-clutter-sel episodes
+# (session 47, 5 of them failed). On the first views of 60 rot-clutter-sel test scenes, 30 of
+# the 63 small pieces cut off an object touched none of it; 25 of them reach a larger piece of
+# their object this way (2 reach another object first), and 5 of the 16 small whole instances
+# reach another object (session 48).
+FRAGMENT_BRIDGE_CELLS = 15  # 3 cm
+FRAGMENT_BRIDGE_HEIGHT = 0.005  # m
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
 BLOCKED_MIN = 15
 # A goal free of other objects but with one of them this near it (cells, 1.6 cm) is crowded: the
@@ -264,7 +275,7 @@ def perceive(
         matcher.score_new_instances(current, new)
         spilled = matcher.pair_new_instances(spilled, new, done)
     match = spilled
-    pieces = fragments(current, match)
+    pieces = fragments(current, match, view.height)
     unfilled = unfilled_goals(current, goal, match, pieces)
     endgame = all(i in done for i, g in match.items() if g is not None)
     if endgame:
@@ -272,7 +283,7 @@ def perceive(
         if extra:
             match = {**match, **extra}
             done = placed(current, goal, match, ws, settled)
-            pieces = fragments(current, match)
+            pieces = fragments(current, match, view.height)
             unfilled = unfilled_goals(current, goal, match, pieces)
     matcher.observe_pairing(current, match)
     return PerceivedScene(
@@ -505,20 +516,50 @@ def spill_pieces(
     return out
 
 
-def fragments(current: np.ndarray, match: dict[int, int | None]) -> set[int]:
-    """Unpaired instances smaller than ``FRAGMENT_CELLS`` that touch a larger paired one: a piece
-    the segmenter split off an object (a screwdriver's tip), not a non-target to bin."""
+def fragments(current: np.ndarray, match: dict[int, int | None], height: np.ndarray | None = None) -> set[int]:
+    """Unpaired instances smaller than ``FRAGMENT_CELLS`` that touch a larger paired one, or, with
+    the heightmap ``height``, reach one through raised unlabelled cells (``FRAGMENT_BRIDGE_CELLS``):
+    a piece the segmenter split off an object (a screwdriver's tip), not a non-target to bin."""
     out = set()
+    sizes = np.bincount(current[current >= 0].ravel()) if (current >= 0).any() else np.zeros(0, int)
+    k = np.ones((3, 3), bool)
     for i, g in match.items():
-        piece = current == i
-        if g is not None or not 0 < piece.sum() < FRAGMENT_CELLS:
+        n = int(sizes[i]) if 0 <= i < len(sizes) else 0
+        if g is not None or not 0 < n < FRAGMENT_CELLS:
             continue
-        ring = ndimage.binary_dilation(piece, np.ones((3, 3), bool), iterations=FRAGMENT_RING_CELLS) & ~piece
-        for j in np.unique(current[ring]):
-            if j >= 0 and match.get(int(j)) is not None and (current == j).sum() > piece.sum():
-                out.add(i)
-                break
+        piece = current == i
+
+        def larger_paired(cells: np.ndarray) -> bool:
+            return any(j >= 0 and match.get(int(j)) is not None and sizes[j] > n for j in np.unique(cells))
+
+        ring = ndimage.binary_dilation(piece, k, iterations=FRAGMENT_RING_CELLS) & ~piece
+        if larger_paired(current[ring]) or (height is not None and _bridged(current, height, piece, larger_paired)):
+            out.add(i)
     return out
+
+
+def _bridged(current: np.ndarray, height: np.ndarray, piece: np.ndarray, larger_paired) -> bool:
+    """Whether ``piece`` reaches an instance ``larger_paired`` accepts through unlabelled cells
+    above ``FRAGMENT_BRIDGE_HEIGHT``, in at most ``FRAGMENT_BRIDGE_CELLS`` steps (within the
+    ring of ``FRAGMENT_RING_CELLS`` around the last cells reached), searched in a window around it."""
+    rows, cols = np.nonzero(piece)
+    pad = FRAGMENT_BRIDGE_CELLS + FRAGMENT_RING_CELLS + 1
+    box = np.s_[
+        max(0, rows.min() - pad) : rows.max() + pad + 1,
+        max(0, cols.min() - pad) : cols.max() + pad + 1,
+    ]
+    labels, reach = current[box], piece[box]
+    free = (labels < 0) & (np.nan_to_num(height[box]) > FRAGMENT_BRIDGE_HEIGHT)
+    k = np.ones((3, 3), bool)
+    for _ in range(FRAGMENT_BRIDGE_CELLS):
+        grown = ndimage.binary_dilation(reach, k) & free & ~reach
+        if not grown.any():
+            return False
+        reach = reach | grown
+        ring = ndimage.binary_dilation(grown, k, iterations=FRAGMENT_RING_CELLS) & ~reach
+        if larger_paired(labels[ring]):
+            return True
+    return False
 
 
 def at_goal(footprint: np.ndarray, goal: np.ndarray, ws: WorkspaceConfig, shared: bool = False) -> bool:
