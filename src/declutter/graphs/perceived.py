@@ -529,7 +529,7 @@ def fragments(current: np.ndarray, match: dict[int, int | None], height: np.ndar
             continue
         piece = current == i
 
-        def larger_paired(cells: np.ndarray) -> bool:
+        def larger_paired(cells: np.ndarray, n: int = n) -> bool:
             return any(j >= 0 and match.get(int(j)) is not None and sizes[j] > n for j in np.unique(cells))
 
         ring = ndimage.binary_dilation(piece, k, iterations=FRAGMENT_RING_CELLS) & ~piece
