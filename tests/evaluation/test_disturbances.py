@@ -67,6 +67,34 @@ def test_each_primitive_is_charged_with_what_it_undid(world):
     }
 
 
+def test_a_target_sent_to_the_bin_is_logged_with_the_agents_reason(world):
+    ep = _episode(world)
+    box, copy = ep.bodies
+    log = Disturbances()
+    cx, cy = world.cfg.bin.center
+    log.before(world, ep)
+    _put(world, copy, cx, cy, 0.05)  # the non-target: no entry
+    log.after(world, ep, "place_in_bin", "ok", "matched to no goal object")
+    _put(world, box, 0.5, -0.1, 0.3)  # the target, in the hand
+    log.before(world, ep)
+    _put(world, box, cx + 0.1, cy, 0.05)
+    log.after(world, ep, "place_in_bin", "ok", "matched to no goal object")
+    out = log.to_dict()
+    assert sum(out["disturbances"]["binned"].values()) == 2
+    binned = [e for e in out["disturbance_log"] if e["event"] == "target_binned"]
+    assert binned == [
+        {
+            "action": 1,
+            "primitive": "place_in_bin",
+            "reason": "ok",
+            "event": "target_binned",
+            "object": "004_sugar_box",
+            "own": True,
+            "why": "matched to no goal object",
+        }
+    ]
+
+
 def test_after_needs_a_before(world):
     with pytest.raises(RuntimeError, match="before"):
         Disturbances().after(world, _episode(world), "push", "ok")

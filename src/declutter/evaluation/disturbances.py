@@ -113,7 +113,10 @@ class Disturbances:
     outcomes: dict[str, Counter] = field(default_factory=dict)
     # One entry per harm (not ``binned``): the index of the executed primitive in the episode,
     # the primitive, its outcome, the event, the object and whether it was the primitive's own
-    # (held, or the one whose footprint a grasp or push point lands on).
+    # (held, or the one whose footprint a grasp or push point lands on). A target newly in the
+    # bin is logged too (event ``target_binned``, with the agent's ``why`` for the primitive),
+    # though not counted in ``events``: what sent targets there, a bin drop the agent chose or
+    # one that hit a target on the way.
     log: list[dict] = field(default_factory=list)
     _last: SceneState | None = None
     _own: int | None = None
@@ -147,7 +150,8 @@ class Disturbances:
             d, b = min(near, default=(math.inf, None))
             self._own = b if d < OWN_RADIUS else None
 
-    def after(self, world: World, ep: Episode, primitive: str, reason: str) -> None:
+    def after(self, world: World, ep: Episode, primitive: str, reason: str, why: str | None = None) -> None:
+        """``why``: the agent's reason for the primitive (``Action.info["why"]``), if it gave one."""
         if self._last is None:
             raise RuntimeError("Disturbances.after() without before()")
         now, was = scene_state(world, ep), self._last
@@ -159,6 +163,10 @@ class Disturbances:
             for b in sorted(bodies):
                 entry = {"action": self._calls, "primitive": primitive, "reason": reason, "event": e}
                 self.log.append({**entry, "object": ep.model_of(b).name, "own": b == self._own})
+        for b in sorted(now.in_bin - was.in_bin):
+            if b in ep.goal_poses:
+                entry = {"action": self._calls, "primitive": primitive, "reason": reason, "event": "target_binned"}
+                self.log.append({**entry, "object": ep.model_of(b).name, "own": b == self._own, "why": why})
         self._remember(now, ep)
         self._calls += 1
         self.events["binned"][primitive] += len(now.in_bin - was.in_bin)

@@ -132,7 +132,7 @@ def run_episode(
             acts_at = (action.x, action.y) if action.primitive in ("grasp", "push") else None
             disturbances.before(world, ep, acts_at)
             result = execute(prim, action)
-            disturbances.after(world, ep, action.primitive, result.reason)
+            disturbances.after(world, ep, action.primitive, result.reason, action.info.get("why"))
             counts[action.primitive] += 1
             if action.primitive in ("grasp", "push"):
                 steps += 1
