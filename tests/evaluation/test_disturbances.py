@@ -155,3 +155,18 @@ def test_the_disturbance_table_sums_what_each_primitive_undid():
     assert "| rot-clutter-sel | 2 (1) | 3 (2) / 0 (0) / 0 (0) / 0 (0) | 0 (0) / 3 (3) / 0 (0) / 0 (0) |" in table
     assert "| rot |" not in table
     assert disturbance_markdown([("rot", [{"completed": True}])]) == ""
+
+
+def test_the_target_bin_table_counts_the_records_whose_log_lists_them():
+    events = {"disturbance_log_events": ["unfilled", "target_binned"]}
+    binned = {"event": "target_binned", "primitive": "place_in_bin", "own": True, "why": "matched to no goal object"}
+    knocked = {"event": "target_binned", "primitive": "place_in_bin", "own": False, "why": None}
+    records = [
+        {"completed": False, "disturbances": {}, "disturbance_log": [binned, binned, knocked], **events},
+        {"completed": True, "disturbances": {}, "disturbance_log": [], **events},
+        {"completed": False, "disturbances": {}, "disturbance_log": []},  # before session 48: not counted
+    ]
+    table = disturbance_markdown([("rot-clutter-sel", records)])
+    assert "| rot-clutter-sel | 2 (1) | place_in_bin | held | matched to no goal object | 2 |" in table
+    assert "| rot-clutter-sel | 2 (1) | place_in_bin | another's | - | 1 |" in table
+    assert "Targets sent to the bin" not in disturbance_markdown([("rot", records[2:])])

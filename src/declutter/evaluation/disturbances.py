@@ -178,6 +178,8 @@ class Disturbances:
             "disturbances": {e: dict(sorted(c.items())) for e, c in self.events.items()},
             "outcomes": {p: dict(sorted(c.items())) for p, c in sorted(self.outcomes.items())},
             "disturbance_log": list(self.log),
+            # What the log lists (records before session 48 have no ``target_binned``).
+            "disturbance_log_events": [*HARMS, "target_binned"],
         }
 
 
@@ -208,4 +210,35 @@ def disturbance_markdown(rows: list[tuple[str, list[dict]]]) -> str:
             ]
             cells.append(" / ".join(f"{a} ({b})" for a, b in zip(*sums)))
         out.append(f"| {name} | {len(have)} ({len(failed)}) | " + " | ".join(cells) + " |")
-    return "\n".join(out) + "\n" if len(out) > 4 else ""
+    table = "\n".join(out) + "\n" if len(out) > 4 else ""
+    return table + _target_bin_markdown(rows)
+
+
+def _target_bin_markdown(rows: list[tuple[str, list[dict]]]) -> str:
+    """Targets newly in the bin, by the primitive that put them there, whether they were its
+    own (held) and the agent's reason, over the records whose log lists them (session 48 on)."""
+    lines = []
+    for name, records in rows:
+        have = [r for r in records if "target_binned" in r.get("disturbance_log_events", ())]
+        if not have:
+            continue
+        counts = Counter()
+        for r in have:
+            for e in r["disturbance_log"]:
+                if e["event"] == "target_binned":
+                    who = "held" if e["own"] else "another's"
+                    counts[(e["primitive"], who, e.get("why") or "-")] += 1
+        failed = sum(not r.get("completed") for r in have)
+        for (primitive, who, why), n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])):
+            lines.append(f"| {name} | {len(have)} ({failed}) | {primitive} | {who} | {why} | {n} |")
+    if not lines:
+        return ""
+    head = [
+        "",
+        "Targets sent to the bin (`disturbance_log` events `target_binned`): by the primitive, "
+        "whether the target was the one in the hand, and the reason the agent gave.",
+        "",
+        "| setting | episodes recorded (failed) | primitive | target | agent's reason | targets |",
+        "|---|---|---|---|---|---|",
+    ]
+    return "\n".join(head + lines) + "\n"
