@@ -72,12 +72,13 @@ def test_a_target_sent_to_the_bin_is_logged_with_the_agents_reason(world):
     box, copy = ep.bodies
     log = Disturbances()
     cx, cy = world.cfg.bin.center
-    log.before(world, ep)
-    _put(world, copy, cx, cy, 0.05)  # the non-target: no entry
-    log.after(world, ep, "place_in_bin", "ok", "matched to no goal object")
     _put(world, box, 0.5, -0.1, 0.3)  # the target, in the hand
     log.before(world, ep)
-    _put(world, box, cx + 0.1, cy, 0.05)
+    _put(world, box, cx, cy, 0.05)  # binned, but its copy can still fill its goal: no entry
+    log.after(world, ep, "place_in_bin", "ok", "matched to no goal object")
+    _put(world, copy, 0.5, 0.15, 0.3)
+    log.before(world, ep)
+    _put(world, copy, cx + 0.1, cy, 0.05)  # now nothing is left for the goal
     log.after(world, ep, "place_in_bin", "ok", "matched to no goal object")
     out = log.to_dict()
     assert sum(out["disturbances"]["binned"].values()) == 2
@@ -93,6 +94,7 @@ def test_a_target_sent_to_the_bin_is_logged_with_the_agents_reason(world):
             "why": "matched to no goal object",
         }
     ]
+    assert "target_binned" in out["logged_events"]
 
 
 def test_after_needs_a_before(world):
@@ -158,7 +160,7 @@ def test_the_disturbance_table_sums_what_each_primitive_undid():
 
 
 def test_the_target_bin_table_counts_the_records_whose_log_lists_them():
-    events = {"disturbance_log_events": ["unfilled", "target_binned"]}
+    events = {"logged_events": ["unfilled", "target_binned"]}
     binned = {"event": "target_binned", "primitive": "place_in_bin", "own": True, "why": "matched to no goal object"}
     knocked = {"event": "target_binned", "primitive": "place_in_bin", "own": False, "why": None}
     records = [

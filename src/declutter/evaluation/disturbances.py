@@ -113,10 +113,11 @@ class Disturbances:
     outcomes: dict[str, Counter] = field(default_factory=dict)
     # One entry per harm (not ``binned``): the index of the executed primitive in the episode,
     # the primitive, its outcome, the event, the object and whether it was the primitive's own
-    # (held, or the one whose footprint a grasp or push point lands on). A target newly in the
-    # bin is logged too (event ``target_binned``, with the agent's ``why`` for the primitive),
-    # though not counted in ``events``: what sent targets there, a bin drop the agent chose or
-    # one that hit a target on the way.
+    # (held, or the one whose footprint a grasp or push point lands on). An object newly in the
+    # bin that leaves its model fewer copies out of it than goals is logged too (event
+    # ``target_binned``, with the agent's ``why`` for the primitive), though not counted in
+    # ``events``: what sent targets there, a bin drop the agent chose or one that hit a target
+    # on the way.
     log: list[dict] = field(default_factory=list)
     _last: SceneState | None = None
     _own: int | None = None
@@ -164,7 +165,7 @@ class Disturbances:
                 entry = {"action": self._calls, "primitive": primitive, "reason": reason, "event": e}
                 self.log.append({**entry, "object": ep.model_of(b).name, "own": b == self._own})
         for b in sorted(now.in_bin - was.in_bin):
-            if b in ep.goal_poses:
+            if self._short_of_copies(ep, b, now.in_bin):
                 entry = {"action": self._calls, "primitive": primitive, "reason": reason, "event": "target_binned"}
                 self.log.append({**entry, "object": ep.model_of(b).name, "own": b == self._own, "why": why})
         self._remember(now, ep)
@@ -173,13 +174,24 @@ class Disturbances:
         self.outcomes.setdefault(primitive, Counter())[reason] += 1
         self._last = None
 
+    @staticmethod
+    def _short_of_copies(ep: Episode, body: int, in_bin: frozenset[int]) -> bool:
+        """Whether, with ``body`` in the bin, fewer copies of its model are left out of it than
+        the model has goals: copies are interchangeable, so a target's copy (a non-target)
+        binned while the target itself can fill the goal is no loss."""
+        name = ep.model_of(body).name
+        goals = sum(ep.model_of(t).name == name for t in ep.goal_poses)
+        left = sum(ep.model_of(b).name == name and b not in in_bin for b in ep.bodies)
+        return goals > 0 and left < goals
+
     def to_dict(self) -> dict:
         return {
             "disturbances": {e: dict(sorted(c.items())) for e, c in self.events.items()},
             "outcomes": {p: dict(sorted(c.items())) for p, c in sorted(self.outcomes.items())},
             "disturbance_log": list(self.log),
-            # What the log lists (records before session 48 have no ``target_binned``).
-            "disturbance_log_events": [*HARMS, "target_binned"],
+            # What the log lists. Records before session 48 have no ``target_binned``; those of
+            # 405dfe6-14e55e4 have it for any target body binned, copies left or not, and no key.
+            "logged_events": [*HARMS, "target_binned"],
         }
 
 
@@ -219,7 +231,7 @@ def _target_bin_markdown(rows: list[tuple[str, list[dict]]]) -> str:
     own (held) and the agent's reason, over the records whose log lists them (session 48 on)."""
     lines = []
     for name, records in rows:
-        have = [r for r in records if "target_binned" in r.get("disturbance_log_events", ())]
+        have = [r for r in records if "target_binned" in r.get("logged_events", ())]
         if not have:
             continue
         counts = Counter()
