@@ -35,9 +35,9 @@ FRAGMENT_RING_CELLS = 3
 # handle, was taken for a non-target; grasps at it closed on nothing and knocked the placed
 # screwdriver off its goal, 4-7 times in each of 6 of the first 50 rot-clutter-sel episodes
 # (session 47, 5 of them failed). On the first views of 60 rot-clutter-sel test scenes, 30 of
-# the 63 small pieces cut off an object touched none of it; 25 of them reach a larger piece of
-# their object this way (2 reach another object first), and 5 of the 16 small whole instances
-# reach another object (session 48).
+# the 63 small pieces cut off an object touched no larger instance; 25 of them reach a larger
+# piece of their object this way (2 reach another object first), and 5 of the 16 small whole
+# instances reach another object (session 48; paired or not: the rule asks for a paired one).
 FRAGMENT_BRIDGE_CELLS = 15  # 3 cm
 FRAGMENT_BRIDGE_HEIGHT = 0.005  # m
 BLOCKED_FRACTION = 0.03  # a goal this much covered by other objects is taken (at least BLOCKED_MIN cells)
