@@ -159,18 +159,23 @@ class Disturbances:
         # A placed object picked up again left its goal on purpose.
         harmed = {"unfilled": {b for o, b in was.filled.items() if o not in now.filled and b not in now.in_hand}}
         harmed.update({e: getattr(now, e) - marked for e, marked in self._marked.items()})
+        newly_binned = now.in_bin - was.in_bin
+
+        def entry(event: str, b: int) -> dict:
+            head = {"action": self._calls, "primitive": primitive, "reason": reason, "event": event}
+            return {**head, "object": ep.model_of(b).name, "own": b == self._own}
+
         for e, bodies in harmed.items():
             self.events[e][primitive] += len(bodies)
-            for b in sorted(bodies):
-                entry = {"action": self._calls, "primitive": primitive, "reason": reason, "event": e}
-                self.log.append({**entry, "object": ep.model_of(b).name, "own": b == self._own})
-        for b in sorted(now.in_bin - was.in_bin):
-            if self._short_of_copies(ep, b, now.in_bin):
-                entry = {"action": self._calls, "primitive": primitive, "reason": reason, "event": "target_binned"}
-                self.log.append({**entry, "object": ep.model_of(b).name, "own": b == self._own, "why": why})
+            self.log.extend(entry(e, b) for b in sorted(bodies))
+        self.log.extend(
+            {**entry("target_binned", b), "why": why}
+            for b in sorted(newly_binned)
+            if self._short_of_copies(ep, b, now.in_bin)
+        )
         self._remember(now, ep)
         self._calls += 1
-        self.events["binned"][primitive] += len(now.in_bin - was.in_bin)
+        self.events["binned"][primitive] += len(newly_binned)
         self.outcomes.setdefault(primitive, Counter())[reason] += 1
         self._last = None
 
